@@ -1,0 +1,1 @@
+"""Berth: co-simulation of autonomous docking for surface vessels."""
