@@ -1,0 +1,39 @@
+# Berth: `make demo` sets up and runs the main job; `make test` sets up and runs the tests.
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.berth-installed
+FMU_DIR := build/fmus
+FMU_STAMP := $(FMU_DIR)/.built
+FMU_SOURCES := $(wildcard fmus/*.py) $(wildcard fmus/data/*.toml)
+PYTEST_ARGS ?=
+
+.PHONY: setup fmus demo demo-clipper test test-fast clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e ".[test]"
+	-$(VENV)/bin/rerun analytics disable >/dev/null 2>&1
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+$(FMU_STAMP): $(STAMP) $(FMU_SOURCES)
+	$(PY) -m berth.cli build-fmus --dest $(FMU_DIR)
+	touch $(FMU_STAMP)
+
+fmus: $(FMU_STAMP)
+
+demo: fmus
+	$(PY) -m berth.cli run scenarios/milliampere_station_keeping.toml --out runs/demo --run-id demo
+	$(PY) -m berth.cli run scenarios/clipper_station_keeping.toml --out runs/demo-clipper --run-id demo-clipper
+
+test: fmus
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+test-fast: fmus
+	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+
+clean:
+	rm -rf build runs

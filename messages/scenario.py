@@ -1,0 +1,494 @@
+"""Scenario files: TOML in, validated frozen dataclasses out.
+
+A scenario is data (``scenarios/*.toml``). ``load_scenario`` reads one and checks everything a run depends
+on before any process starts: unknown keys, missing keys, types, polygon validity, poses inside the harbor,
+convexity where the method needs it, timing that fits the step. Every error is a ``ScenarioError`` whose
+message names the file, the key and the fix, e.g.::
+
+    scenarios/x.toml: harbor.polygon is not convex (reflex vertex 3); method 'direct' needs a convex
+    harbor: use method A or B
+
+The validated scenario travels to the participants as plain data (``scenario_to_dict``) on the run's
+``scenario`` queryable, so a participant on another host needs only the run id and an endpoint.
+
+Units: metres, seconds, radians for poses (eta = [x north, y east, psi]), degrees where a key says ``_deg``.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+import types
+import typing
+from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import ScenarioError
+
+__all__ = [
+    "METHODS",
+    "CONTROL_MODES",
+    "VesselConfig",
+    "HarborConfig",
+    "ObstacleConfig",
+    "StartConfig",
+    "DockConfig",
+    "PlannerConfig",
+    "ControlConfig",
+    "EnvironmentConfig",
+    "SensorConfig",
+    "RunConfig",
+    "Scenario",
+    "load_scenario",
+    "scenario_from_dict",
+    "scenario_to_dict",
+    "with_overrides",
+]
+
+METHODS = ("none", "direct")
+"""Planning methods this build implements ('none' = station keeping on the dock pose, no planner)."""
+CONTROL_MODES = ("dp", "open_loop")
+VESSEL_MODELS = ("milliampere", "northern_clipper")
+OBSTACLE_KINDS = ("known", "hidden", "moving")
+PACES = ("lockstep", "realtime")
+
+Point = tuple[float, float]
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class VesselConfig:
+    model: str
+    """Vessel model: parameters and hull from fmus/data/<model>.toml (milliampere | northern_clipper)."""
+    fmu: str = ""
+    """The plant FMU; empty = build/fmus/<MilliAmpere|NorthernClipper>.fmu (from `berth build-fmus`)."""
+    ports: dict[str, str] = field(default_factory=dict)
+    """Role -> FMU variable name, for an FMU whose variables are named differently (roles: x y psi u v r,
+    the vessel's command names, x0 y0 psi0 u0 v0 r0 current_speed current_direction)."""
+
+
+@dataclass(frozen=True)
+class HarborConfig:
+    polygon: tuple[Point, ...]
+    """Water area boundary, metres, local frame (x north, y east)."""
+    quay: tuple[int, int] | None = None
+    """Indices of the two polygon vertices bounding the quay edge."""
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    polygon: tuple[Point, ...]
+    """Convex obstacle outline, metres (at t = 0 for moving obstacles)."""
+    kind: str = "known"
+    """known (on the map from the start) | hidden (revealed by the sensor) | moving."""
+    velocity: Point = (0.0, 0.0)
+    """Constant velocity of a moving obstacle, m/s, NED."""
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class StartConfig:
+    pose: Pose
+    """Initial eta = [x, y, psi] (m, m, rad)."""
+    velocity: Pose = (0.0, 0.0, 0.0)
+    """Initial nu = [u, v, r] (m/s, m/s, rad/s)."""
+
+
+@dataclass(frozen=True)
+class DockConfig:
+    pose: Pose
+    """Dock (or station-keeping target) eta_d = [x, y, psi] (m, m, rad)."""
+    position_tolerance_m: float = 0.5
+    heading_tolerance_deg: float = 5.0
+    speed_tolerance: float = 0.1
+    """Largest |(u, v)| in m/s (and |r| in rad/s times the hull half-length) that counts as at rest."""
+    hold_s: float = 5.0
+    """How long the dock condition must hold before the run counts as docked."""
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    method: str = "none"
+    """none | direct (see METHODS)."""
+    period_s: float = 10.0
+    """Replanning period (sim time)."""
+    horizon_s: float = 120.0
+    intervals: int = 60
+    degree: int = 3
+    """Legendre collocation degree."""
+    solver: str = "ipopt"
+    """ipopt | fatrop"""
+    latency_steps: int = 0
+    """In lockstep: a plan made from step k takes effect at step k + latency_steps."""
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    mode: str = "dp"
+    """dp (DP controller tracks the reference) | open_loop (replay the planned thrust)."""
+    rate_hz: float = 10.0
+    omega: tuple[float, float, float] | None = None
+    """DP closed-loop natural frequencies per DOF (rad/s); default from the vessel file."""
+    zeta: tuple[float, float, float] | None = None
+    integral_ratio: float | None = None
+
+
+@dataclass(frozen=True)
+class EnvironmentConfig:
+    current_speed: float = 0.0
+    """Constant ocean current speed (m/s)."""
+    current_direction_deg: float = 0.0
+    """Direction the current flows towards (deg from north)."""
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    range_m: float = 20.0
+    rate_hz: float = 1.0
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    step_s: float = 0.1
+    """Communication step of the co-simulation (s)."""
+    max_time_s: float = 600.0
+    pace: str = "lockstep"
+    """lockstep | realtime (overridable with --pace)."""
+    realtime_factor: float = 1.0
+    startup_timeout_s: float = 60.0
+    """Wall time allowed for every participant to appear."""
+    step_timeout_s: float = 30.0
+    """Wall time a participant may take to answer one step before it counts as stalled."""
+    fmu_internal_step_s: float = 0.01
+    """The plant's fixed RK4 step (the FMU's h_int parameter)."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    vessel: VesselConfig
+    harbor: HarborConfig
+    start: StartConfig
+    dock: DockConfig
+    description: str = ""
+    obstacles: tuple[ObstacleConfig, ...] = ()
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+    source: str = ""
+    """The file it was read from (set by the loader)."""
+
+    @property
+    def steps_per_control(self) -> int:
+        return int(round(1.0 / (self.control.rate_hz * self.run.step_s)))
+
+    @property
+    def steps_per_plan(self) -> int:
+        return int(round(self.planner.period_s / self.run.step_s))
+
+    @property
+    def max_steps(self) -> int:
+        return int(math.floor(self.run.max_time_s / self.run.step_s + 1e-9))
+
+    @property
+    def roles(self) -> tuple[str, ...]:
+        """The participant processes this scenario needs."""
+        roles = ["controller"]
+        if self.planner.method != "none":
+            roles.append("planner")
+        return tuple(roles)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Generic typed construction
+# ---------------------------------------------------------------------------------------------------------
+def _type_name(hint: Any) -> str:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if hint is float:
+        return "a number"
+    if hint is int:
+        return "an integer"
+    if hint is str:
+        return "a string"
+    if hint is bool:
+        return "true or false"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in args if a is not type(None))
+    if origin is tuple:
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_type_name(args[0]).removeprefix('a ').removeprefix('an ')}s"
+        return f"a list of {len(args)} numbers" if all(a is float for a in args) else f"a list of {len(args)}"
+    if origin is dict:
+        return "a table of strings"
+    if is_dataclass(hint):
+        return "a table"
+    return str(hint)
+
+
+def _convert(src: str, key: str, hint: Any, value: Any) -> Any:
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    bad = ScenarioError(f"{src}: {key} must be {_type_name(hint)}, got {value!r}")
+    if origin in (typing.Union, types.UnionType):
+        inner = [a for a in args if a is not type(None)][0]
+        return _convert(src, key, inner, value)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        if not math.isfinite(value):
+            raise ScenarioError(f"{src}: {key} must be a finite number, got {value!r}")
+        return float(value)
+    if hint is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return value
+    if hint is str:
+        if not isinstance(value, str):
+            raise bad
+        return value
+    if hint is bool:
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise bad
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(src, f"{key}[{i}]", args[0], v) for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ScenarioError(f"{src}: {key} must have {len(args)} elements, got {len(value)}: {value!r}")
+        return tuple(_convert(src, f"{key}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise bad
+        return {str(k): _convert(src, f"{key}.{k}", args[1], v) for k, v in value.items()}
+    if is_dataclass(hint):
+        return _build(src, key, hint, value)
+    raise ScenarioError(f"{src}: {key}: unsupported type {hint!r}")  # pragma: no cover
+
+
+def _build(src: str, prefix: str, cls: type, data: Any) -> Any:
+    where = prefix or "the top level"
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{src}: {where} must be a table, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in fields(cls) if f.name != "source"]
+    unknown = [k for k in data if k not in names]
+    if unknown:
+        k = unknown[0]
+        close = difflib.get_close_matches(k, names, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ScenarioError(
+            f"{src}: unknown key {(prefix + '.' if prefix else '') + k!r}{hint} (allowed in {where}: {', '.join(names)})"
+        )
+    kwargs = {}
+    for f in fields(cls):
+        if f.name == "source":
+            continue
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        if f.name not in data:
+            if f.default is MISSING and f.default_factory is MISSING:
+                raise ScenarioError(f"{src}: missing key {key!r} ({_type_name(hints[f.name])}); add it")
+            continue
+        kwargs[f.name] = _convert(src, key, hints[f.name], data[f.name])
+    return cls(**kwargs)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Semantic checks
+# ---------------------------------------------------------------------------------------------------------
+def _choice(src: str, key: str, value: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ScenarioError(f"{src}: {key} = {value!r} is not one of {', '.join(map(repr, allowed))}")
+
+
+def _polygon(src: str, key: str, pts: tuple[Point, ...]):
+    import shapely
+    from shapely.geometry import Polygon
+
+    if len(pts) < 3:
+        raise ScenarioError(f"{src}: {key} needs at least 3 vertices, got {len(pts)}")
+    poly = Polygon(pts)
+    if not poly.is_valid:
+        raise ScenarioError(
+            f"{src}: {key} is not a simple polygon ({shapely.is_valid_reason(poly)}); list the vertices in "
+            "order around the boundary without self-intersections"
+        )
+    if poly.area <= 0:
+        raise ScenarioError(f"{src}: {key} has zero area")
+    return poly
+
+
+def _reflex_vertex(pts: tuple[Point, ...]) -> int | None:
+    n = len(pts)
+    signs = []
+    for i in range(n):
+        (x0, y0), (x1, y1), (x2, y2) = pts[i - 1], pts[i], pts[(i + 1) % n]
+        cross = (x1 - x0) * (y2 - y1) - (y1 - y0) * (x2 - x1)
+        signs.append(cross)
+    orient = 1.0 if sum(signs) > 0 else -1.0
+    for i, c in enumerate(signs):
+        if c * orient < -1e-9:
+            return i
+    return None
+
+
+def _hull_at(vertices, pose: Pose):
+    from shapely.geometry import Polygon
+
+    x, y, psi = pose
+    c, s = math.cos(psi), math.sin(psi)
+    return Polygon([(x + c * bx - s * by, y + s * bx + c * by) for bx, by in vertices])
+
+
+def _validate(sc: Scenario) -> Scenario:
+    src = sc.source or "<scenario>"
+    _choice(src, "vessel.model", sc.vessel.model, VESSEL_MODELS)
+    _choice(src, "planner.method", sc.planner.method, METHODS)
+    _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
+    _choice(src, "control.mode", sc.control.mode, CONTROL_MODES)
+    _choice(src, "run.pace", sc.run.pace, PACES)
+    for key, value in (
+        ("run.step_s", sc.run.step_s),
+        ("run.max_time_s", sc.run.max_time_s),
+        ("run.realtime_factor", sc.run.realtime_factor),
+        ("run.startup_timeout_s", sc.run.startup_timeout_s),
+        ("run.step_timeout_s", sc.run.step_timeout_s),
+        ("run.fmu_internal_step_s", sc.run.fmu_internal_step_s),
+        ("control.rate_hz", sc.control.rate_hz),
+        ("planner.period_s", sc.planner.period_s),
+        ("planner.horizon_s", sc.planner.horizon_s),
+        ("dock.position_tolerance_m", sc.dock.position_tolerance_m),
+        ("dock.heading_tolerance_deg", sc.dock.heading_tolerance_deg),
+        ("dock.speed_tolerance", sc.dock.speed_tolerance),
+        ("sensor.range_m", sc.sensor.range_m),
+        ("sensor.rate_hz", sc.sensor.rate_hz),
+    ):
+        if value <= 0:
+            raise ScenarioError(f"{src}: {key} must be positive, got {value}")
+    if sc.dock.hold_s < 0:
+        raise ScenarioError(f"{src}: dock.hold_s must not be negative, got {sc.dock.hold_s}")
+    if sc.environment.current_speed < 0:
+        raise ScenarioError(f"{src}: environment.current_speed must not be negative; use current_direction_deg")
+    if sc.planner.intervals < 2:
+        raise ScenarioError(f"{src}: planner.intervals must be at least 2, got {sc.planner.intervals}")
+    if not 1 <= sc.planner.degree <= 9:
+        raise ScenarioError(f"{src}: planner.degree must be 1..9, got {sc.planner.degree}")
+    if sc.planner.latency_steps < 0:
+        raise ScenarioError(f"{src}: planner.latency_steps must not be negative")
+    if sc.run.fmu_internal_step_s > sc.run.step_s:
+        raise ScenarioError(f"{src}: run.fmu_internal_step_s must not exceed run.step_s ({sc.run.step_s})")
+    ratio = 1.0 / (sc.control.rate_hz * sc.run.step_s)
+    if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+        raise ScenarioError(
+            f"{src}: control.rate_hz = {sc.control.rate_hz} does not fit run.step_s = {sc.run.step_s}: the "
+            "control period must be a whole number of steps (e.g. rate_hz = 10 with step_s = 0.1)"
+        )
+    if sc.planner.method != "none":
+        r = sc.planner.period_s / sc.run.step_s
+        if abs(r - round(r)) > 1e-6:
+            raise ScenarioError(f"{src}: planner.period_s must be a whole number of run.step_s ({sc.run.step_s})")
+    if sc.control.mode == "open_loop" and sc.planner.method == "none":
+        raise ScenarioError(
+            f"{src}: control.mode = 'open_loop' replays a plan, but planner.method = 'none'; set a method"
+        )
+    for key, value in (("control.omega", sc.control.omega), ("control.zeta", sc.control.zeta)):
+        if value is not None and min(value) <= 0:
+            raise ScenarioError(f"{src}: {key} must be positive in every DOF, got {value}")
+
+    harbor = _polygon(src, "harbor.polygon", sc.harbor.polygon)
+    if sc.harbor.quay is not None:
+        n = len(sc.harbor.polygon)
+        i, j = sc.harbor.quay
+        if not (0 <= i < n and 0 <= j < n) or (abs(i - j) != 1 and {i, j} != {0, n - 1}):
+            raise ScenarioError(
+                f"{src}: harbor.quay = [{i}, {j}] must name two neighbouring vertices of harbor.polygon (0..{n - 1})"
+            )
+    if sc.planner.method == "direct":
+        reflex = _reflex_vertex(sc.harbor.polygon)
+        if reflex is not None:
+            raise ScenarioError(
+                f"{src}: harbor.polygon is not convex (reflex vertex {reflex}); method 'direct' needs a convex "
+                "harbor: make the polygon convex or use method A or B"
+            )
+    obstacles = []
+    for k, ob in enumerate(sc.obstacles):
+        key = f"obstacles[{k}]"
+        _choice(src, f"{key}.kind", ob.kind, OBSTACLE_KINDS)
+        poly = _polygon(src, f"{key}.polygon", ob.polygon)
+        if _reflex_vertex(ob.polygon) is not None:
+            raise ScenarioError(f"{src}: {key}.polygon must be convex; split a non-convex obstacle into convex parts")
+        if ob.kind != "moving" and not harbor.contains(poly):
+            raise ScenarioError(f"{src}: {key}.polygon is not inside harbor.polygon; move it or enlarge the harbor")
+        if ob.kind == "moving" and ob.velocity == (0.0, 0.0):
+            raise ScenarioError(f"{src}: {key} is 'moving' but has no velocity; set velocity = [vx, vy] (m/s)")
+        obstacles.append((key, ob, poly))
+
+    from fmus.params import load_vessel
+
+    hull = load_vessel(sc.vessel.model).hull
+    for key, pose in (("start.pose", sc.start.pose), ("dock.pose", sc.dock.pose)):
+        body = _hull_at(hull, pose)
+        if not harbor.buffer(1e-9).contains(body):
+            where = "outside" if not harbor.contains(body.centroid) else "partly outside"
+            raise ScenarioError(
+                f"{src}: {key} = {list(pose)} puts the {sc.vessel.model} hull {where} harbor.polygon; "
+                "move the pose into the water area (x north, y east, psi in rad)"
+            )
+        for okey, ob, poly in obstacles:
+            if ob.kind != "moving" and body.intersects(poly):
+                raise ScenarioError(f"{src}: {key} = {list(pose)} puts the hull on {okey}; move the pose or the obstacle")
+    return sc
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Public entry points
+# ---------------------------------------------------------------------------------------------------------
+def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
+    """Build and validate a Scenario from plain data (as read from TOML or received over the bus)."""
+    data = dict(data)
+    data.pop("source", None)
+    sc = _build(source, "", Scenario, data)
+    return _validate(replace(sc, source=source))
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raises ScenarioError naming the file, the key and the fix."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(f"{path}: no such scenario file")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    return scenario_from_dict(data, str(path))
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    """The scenario as plain data (round-trips through ``scenario_from_dict``)."""
+
+    def plain(v: Any) -> Any:
+        if isinstance(v, tuple):
+            return [plain(x) for x in v]
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return v
+
+    d = {k: plain(v) for k, v in asdict(sc).items() if v is not None}
+    for section in d.values():
+        if isinstance(section, dict):
+            for k in [k for k, v in section.items() if v is None]:
+                del section[k]
+    d.pop("source", None)
+    return d
+
+
+def with_overrides(sc: Scenario, **sections: dict[str, Any]) -> Scenario:
+    """A copy of ``sc`` with fields of sections replaced, re-validated (for command-line overrides)."""
+    d = scenario_to_dict(sc)
+    for name, values in sections.items():
+        d.setdefault(name, {}).update(values)
+    return scenario_from_dict(d, sc.source)

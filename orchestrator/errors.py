@@ -1,0 +1,40 @@
+"""Exceptions of the orchestrator."""
+from __future__ import annotations
+
+__all__ = ["CoSimError", "PlantError", "ParticipantError", "ParticipantLost", "ParticipantStalled", "StartupError"]
+
+
+class CoSimError(RuntimeError):
+    """The co-simulation cannot go on."""
+
+    exit_reason = "cosim_error"
+
+
+class PlantError(CoSimError):
+    """An FMI call failed or the plant produced a non-finite output."""
+
+    exit_reason = "plant_error"
+
+
+class ParticipantError(CoSimError):
+    def __init__(self, role: str, message: str):
+        super().__init__(message)
+        self.role = role
+
+
+class ParticipantLost(ParticipantError):
+    """A participant's liveliness token disappeared (process died or its link broke)."""
+
+    exit_reason = "participant_lost"
+
+
+class ParticipantStalled(ParticipantError):
+    """A participant did not answer a step within its timeout."""
+
+    exit_reason = "participant_stalled"
+
+
+class StartupError(CoSimError):
+    """A participant did not appear, or exited, before the run started."""
+
+    exit_reason = "startup_failed"

@@ -1,0 +1,118 @@
+"""What a run achieved, computed from the simulated trajectory only.
+
+This is the referee: it shares no code with the planner, so a bug in the planner's constraints cannot hide
+a collision here. Clearance is the least distance from the simulated hull polygon to land (outside the
+harbor polygon) and to every obstacle, at the same sim time; negative values are penetration depths.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+__all__ = ["hull_vertices", "clearance", "DockMonitor", "wrap_angle", "percentiles"]
+
+
+def wrap_angle(a):
+    """Wrap to (-pi, pi]."""
+    return -((-np.asarray(a) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def hull_vertices(eta: np.ndarray, hull: np.ndarray) -> np.ndarray:
+    """World-frame hull vertices, shape (N, n, 2), for poses eta (N, 3) and body-frame hull (n, 2)."""
+    eta = np.atleast_2d(eta)
+    c, s = np.cos(eta[:, 2])[:, None], np.sin(eta[:, 2])[:, None]
+    bx, by = hull[None, :, 0], hull[None, :, 1]
+    return np.stack([eta[:, :1] + c * bx - s * by, eta[:, 1:2] + s * bx + c * by], axis=-1)
+
+
+def _penetration(a: np.ndarray, b_poly: Polygon) -> float:
+    """Depth of polygon vertices ``a`` (n, 2) inside ``b_poly`` (>= 0)."""
+    pts = shapely.points(a)
+    inside = shapely.contains_xy(b_poly, a[:, 0], a[:, 1])
+    if not inside.any():
+        return 0.0
+    return float(shapely.distance(pts[inside], b_poly.exterior).max())
+
+
+def clearance(times: np.ndarray, eta: np.ndarray, hull: np.ndarray, harbor: Polygon,
+              obstacles: list[tuple[Polygon, tuple[float, float]]] = ()) -> tuple[np.ndarray, list[str]]:
+    """Signed clearance (m) per sample and what it was measured against (``land`` or ``obstacle[i]``).
+
+    ``obstacles`` are (polygon at t = 0, velocity (m/s)); a moving obstacle is translated to each sample's
+    sim time before the comparison.
+    """
+    verts = hull_vertices(eta, hull)
+    hulls = shapely.polygons(verts)
+    n = len(times)
+    best = np.empty(n)
+    what = ["land"] * n
+    inside = shapely.within(hulls, harbor)
+    d_land = shapely.distance(hulls, harbor.exterior)
+    for i in range(n):
+        if inside[i]:
+            best[i] = d_land[i]
+        else:
+            outside = ~shapely.contains_xy(harbor, verts[i, :, 0], verts[i, :, 1])
+            depth = shapely.distance(shapely.points(verts[i][outside]), harbor).max() if outside.any() else 1e-9
+            best[i] = -max(float(depth), 1e-9)
+    for k, (poly, vel) in enumerate(obstacles):
+        if vel == (0.0, 0.0):
+            polys = np.full(n, poly, dtype=object)
+        else:
+            polys = np.array([shapely.affinity.translate(poly, vel[0] * t, vel[1] * t) for t in times], dtype=object)
+        d = shapely.distance(hulls, polys)
+        hit = shapely.intersects(hulls, polys)
+        for i in np.nonzero(hit)[0]:
+            depth = max(_penetration(verts[i], polys[i]),
+                        _penetration(np.asarray(polys[i].exterior.coords[:-1]), hulls[i]), 1e-9)
+            d[i] = -depth
+        closer = d < best
+        best = np.where(closer, d, best)
+        for i in np.nonzero(closer)[0]:
+            what[i] = f"obstacle[{k}]"
+    return best, what
+
+
+@dataclass
+class DockMonitor:
+    """The dock (or target) condition: position and heading within tolerance and at rest, held for hold_s."""
+
+    pose: tuple[float, float, float]
+    position_tol_m: float
+    heading_tol_rad: float
+    speed_tol: float
+    hold_s: float
+    rest_arm_m: float = 1.0
+    """Lever arm that turns yaw rate into a speed for the at-rest test (half the hull length)."""
+    since: float | None = None
+
+    def errors(self, eta, nu) -> tuple[float, float, float]:
+        ex, ey = eta[0] - self.pose[0], eta[1] - self.pose[1]
+        pos = math.hypot(ex, ey)
+        head = abs(float(wrap_angle(eta[2] - self.pose[2])))
+        speed = max(math.hypot(nu[0], nu[1]), abs(nu[2]) * self.rest_arm_m)
+        return pos, head, speed
+
+    def update(self, t: float, eta, nu) -> bool:
+        """Feed one sample; True once the condition has held for hold_s."""
+        pos, head, speed = self.errors(eta, nu)
+        ok = pos < self.position_tol_m and head < self.heading_tol_rad and speed < self.speed_tol
+        if not ok:
+            self.since = None
+            return False
+        if self.since is None:
+            self.since = t
+        return t - self.since >= self.hold_s - 1e-9
+
+
+def percentiles(values, qs=(50, 95)) -> dict[str, float | None]:
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return {**{("median" if q == 50 else f"p{q}"): None for q in qs}, "max": None}
+    out = {("median" if q == 50 else f"p{q}"): float(np.percentile(v, q)) for q in qs}
+    out["max"] = float(v.max())
+    return out

@@ -1,0 +1,574 @@
+"""``berth run``: one co-simulation run, from scenario file to summary and recording.
+
+The orchestrator is the only one that touches the FMU and the only clock. Lockstep (default): at every step
+k it publishes state k, waits for command k on the controller's instants, applies it and steps the FMU; no
+decision reads the wall clock, so a scenario gives the same trajectory bit for bit. Realtime: steps are paced
+to the wall clock (times a factor) and the latest command is applied; this is the hardware-in-the-loop mode.
+
+Failure semantics: a lost or stalled participant, an FMU error or a non-finite output stops the run with zero
+thrust, an event, the summary (``exit_reason``) and the recording, and a non-zero exit code:
+
+| code | meaning                                                             |
+|------|---------------------------------------------------------------------|
+| 0    | reached the target / docked                                         |
+| 1    | ran to the time limit without reaching it                           |
+| 2    | bad input (scenario, FMU, options): nothing was run                 |
+| 3    | failure during the run (participant lost/stalled, plant error, ...) |
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import platform
+import queue
+import socket
+import threading
+import time
+import uuid
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+from shapely.geometry import Polygon
+
+from fmus.params import load_vessel
+from messages.bus import Bus, ZenohOptions, free_tcp_endpoint
+from messages.errors import ScenarioError
+from messages.keys import validate_run_id
+from messages.recording import ENTITY, Recorder, file_sink, merge_segments, parse_segment_attachment
+from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_overrides
+from messages.types import Event, RunInfo, ThrusterCommand, VesselState
+
+from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantError, StartupError
+from .metrics import DockMonitor, clearance, hull_vertices, percentiles
+from .plant import FmuPlant, PlantPorts
+from .supervisor import Supervisor
+
+__all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_INPUT", "EXIT_FAILURE",
+           "default_fmu_path"]
+
+EXIT_REACHED, EXIT_NOT_REACHED, EXIT_BAD_INPUT, EXIT_FAILURE = 0, 1, 2, 3
+RESEND_S = 1.0
+"""Wall seconds between re-sends of an unanswered state (participants answer duplicates idempotently)."""
+
+FMU_NAMES = {"milliampere": "MilliAmpere", "northern_clipper": "NorthernClipper"}
+_log = logging.getLogger("berth.orchestrator")
+
+
+def default_fmu_path(model: str) -> Path:
+    base = Path(os.environ.get("BERTH_FMU_DIR", "build/fmus"))
+    return base / f"{FMU_NAMES[model]}.fmu"
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Options of one ``berth run``."""
+
+    scenario: Path
+    out_dir: Path | None = None
+    """Run directory (default runs/<run id>)."""
+    run_id: str | None = None
+    pace: str | None = None
+    """lockstep | realtime; None = the scenario's."""
+    realtime_factor: float | None = None
+    spawn: bool = True
+    """Start the participants as child processes; False = wait for them to be started by hand."""
+    listen: str | None = None
+    """Endpoint to listen on (default: a free loopback port)."""
+    zenoh: ZenohOptions = field(default_factory=ZenohOptions)
+    method: str | None = None
+    """Override planner.method."""
+    fmu: str | None = None
+    """Override vessel.fmu."""
+    max_time_s: float | None = None
+
+
+# ---------------------------------------------------------------------------------------------------------
+class _Collector:
+    """Receives the participants' recording segments and writes them into the run's parts folder."""
+
+    def __init__(self, parts_dir: Path):
+        self.parts_dir = parts_dir
+        self.final: set[str] = set()
+        self.cond = threading.Condition()
+
+    def on_segment(self, key: str, payload: bytes, attachment: bytes | None) -> None:
+        meta = parse_segment_attachment(attachment)
+        if meta is None:
+            _log.error("rejected recording segment on %s: bad attachment", key)
+            return
+        role, seq, final = meta
+        if payload:
+            (self.parts_dir / f"{role}-{seq:05d}.rrd").write_bytes(payload)
+        if final:
+            with self.cond:
+                self.final.add(role)
+                self.cond.notify_all()
+
+    def wait_final(self, roles, timeout_s: float) -> list[str]:
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while not set(roles) <= self.final and time.monotonic() < deadline:
+                self.cond.wait(0.05)
+            return sorted(set(roles) - self.final)
+
+
+class _Series:
+    """Per-step series kept for the summary and sent to Rerun in columns."""
+
+    def __init__(self):
+        self.t: list[float] = []
+        self.eta: list[tuple] = []
+        self.nu: list[tuple] = []
+        self.u: list[list[float]] = []
+        """Command applied from each sample to the next."""
+        self.sent = 0
+
+    def add(self, t, eta, nu):
+        self.t.append(t)
+        self.eta.append(tuple(eta))
+        self.nu.append(tuple(nu))
+
+
+def _setup_logging(out_dir: Path) -> logging.Handler:
+    fh = logging.FileHandler(out_dir / "run.log")
+    fh.setFormatter(logging.Formatter("%(asctime)s orchestrator %(levelname)s %(name)s: %(message)s"))
+    root = logging.getLogger()
+    root.addHandler(fh)
+    if not any(isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler) for h in root.handlers):
+        sh = logging.StreamHandler()
+        sh.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        root.addHandler(sh)
+    root.setLevel(logging.INFO)
+    return fh
+
+
+class _Run:
+    def __init__(self, sc: Scenario, opts: RunOptions, run_id: str, out_dir: Path):
+        self.sc, self.opts, self.run_id, self.out = sc, opts, run_id, out_dir
+        self.pace = opts.pace or sc.run.pace
+        self.factor = opts.realtime_factor or sc.run.realtime_factor
+        self.params = load_vessel(sc.vessel.model)
+        self.h = sc.run.step_s
+        self.inbox: queue.Queue = queue.Queue()
+        self.events: list[dict] = []
+        self.series = _Series()
+        self.overheads: list[float] = []
+        self.k = 0
+        self.exit_reason = "running"
+        self.failure: str | None = None
+        self.reached_at: float | None = None
+        self.parts = out_dir / "parts"
+        self.parts.mkdir(parents=True, exist_ok=True)
+        self.recorder = Recorder(run_id, "orchestrator", file_sink(self.parts, "orchestrator"))
+        self.plant: FmuPlant | None = None
+        self.bus: Bus | None = None
+        self.supervisor: Supervisor | None = None
+        self.collector = _Collector(self.parts)
+        self.started_wall = time.monotonic()
+        self.sim_wall = 0.0
+        self.track_from = 0
+
+    # -- events -----------------------------------------------------------------------------------
+    def event(self, kind: str, message: str = "", source: str = "orchestrator", publish: bool = True, **data):
+        t = self.k * self.h
+        ev = Event(step=self.k, t=t, kind=kind, source=source, message=message, data=data)
+        self._record_event(ev)
+        if publish and self.bus is not None:
+            try:
+                self.bus.publish(self.bus.keys.event, ev)
+            except Exception:
+                _log.exception("could not publish event %s", kind)
+        log = _log.warning if kind in ("participant_lost", "participant_stalled", "plant_error") else _log.info
+        log("event %s at t=%.1f s: %s", kind, t, message)
+
+    def _record_event(self, ev: Event) -> None:
+        self.events.append({"step": ev.step, "t": ev.t, "kind": ev.kind, "source": ev.source,
+                            "message": ev.message, **({"data": ev.data} if ev.data else {})})
+        self.recorder.set_time(ev.t)
+        self.recorder.log(ENTITY.events, rr.TextLog(f"[{ev.source}] {ev.kind}: {ev.message}",
+                                                    level="WARN" if ev.kind.endswith(("lost", "stalled", "error", "failed")) else "INFO"))
+
+    # -- setup ------------------------------------------------------------------------------------
+    def setup_plant(self) -> None:
+        sc = self.sc
+        path = Path(self.opts.fmu or sc.vessel.fmu or default_fmu_path(sc.vessel.model))
+        ports = PlantPorts(inputs=self.params.commands)
+        self.plant = FmuPlant(path, ports, sc.vessel.ports, unzip_dir=self.out / "fmu")
+        x, y, psi = sc.start.pose
+        u, v, r = sc.start.velocity
+        self.plant.setup({
+            "x0": x, "y0": y, "psi0": psi, "u0": u, "v0": v, "r0": r,
+            "current_speed": sc.environment.current_speed,
+            "current_direction": math.radians(sc.environment.current_direction_deg),
+            "h_int": sc.run.fmu_internal_step_s,
+        })
+
+    def setup_bus(self) -> str:
+        listen = self.opts.listen or free_tcp_endpoint()
+        zopts = replace(self.opts.zenoh, listen=tuple(self.opts.zenoh.listen) + (listen,))
+        self.bus = Bus.open(zopts, self.run_id, logging.getLogger("berth.bus"))
+        info = RunInfo(step=0, t=0.0, run=self.run_id, pace=self.pace, scenario=scenario_to_dict(self.sc),
+                       scenario_path=str(self.sc.source))
+        self.bus.serve(self.bus.keys.scenario, lambda: info)
+        self.bus.subscribe(self.bus.keys.command, ThrusterCommand, lambda m: self.inbox.put(("command", m)))
+        self.bus.subscribe(self.bus.keys.event, Event, self._on_event)
+        self.bus.subscribe_raw(self.bus.keys.rrd("*"), self.collector.on_segment)
+        self.bus.declare_alive("orchestrator")
+        return listen
+
+    def _on_event(self, ev: Event) -> None:
+        if ev.source != "orchestrator":
+            self.inbox.put(("event", ev))
+
+    def log_static(self) -> None:
+        rec, sc = self.recorder, self.sc
+        rec.log(ENTITY.harbor, rr.LineStrips2D([_closed(sc.harbor.polygon)], colors=[[40, 120, 200]]), static=True)
+        for i, ob in enumerate(sc.obstacles):
+            if ob.kind != "moving":
+                rec.log(f"{ENTITY.obstacles}/{i}", rr.LineStrips2D([_closed(ob.polygon)], colors=[[200, 60, 40]]),
+                        static=True)
+        dock = hull_vertices(np.array([sc.dock.pose]), self.params.hull)[0]
+        rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[[60, 180, 60]]), static=True)
+
+    # -- per step ---------------------------------------------------------------------------------
+    def read_state(self) -> VesselState:
+        (x, y, psi, u, v, r), extras = self.plant.outputs()
+        return VesselState(step=self.k, t=self.k * self.h, eta=(x, y, psi), nu=(u, v, r), extras=extras)
+
+    def record_state(self, st: VesselState) -> None:
+        self.series.add(st.t, st.eta, st.nu)
+        self.recorder.set_time(st.t)
+        hull = hull_vertices(np.array([st.eta]), self.params.hull)[0]
+        self.recorder.log(ENTITY.hull, rr.LineStrips2D([_closed(hull)], colors=[[230, 160, 20]]))
+        if st.t - self.series.t[self.series.sent] >= self.recorder.flush_every_s:
+            self.flush_series()
+
+    def flush_series(self) -> None:
+        s = self.series
+        lo, hi = s.sent, len(s.t)
+        if hi <= lo:
+            return
+        t = np.asarray(s.t[lo:hi])
+        eta = np.asarray(s.eta[lo:hi])
+        nu = np.asarray(s.nu[lo:hi])
+        tc = [self.recorder.time_column(t)]
+        for j, name in enumerate(("x", "y", "psi")):
+            self.recorder.send_columns(f"{ENTITY.eta}/{name}", tc, rr.Scalars.columns(scalars=eta[:, j]))
+        for j, name in enumerate(("u", "v", "r")):
+            self.recorder.send_columns(f"{ENTITY.nu}/{name}", tc, rr.Scalars.columns(scalars=nu[:, j]))
+        dx = eta[:, 0] - self.sc.dock.pose[0]
+        dy = eta[:, 1] - self.sc.dock.pose[1]
+        dpsi = np.degrees(np.abs((eta[:, 2] - self.sc.dock.pose[2] + np.pi) % (2 * np.pi) - np.pi))
+        self.recorder.send_columns(f"{ENTITY.error}/position_m", tc, rr.Scalars.columns(scalars=np.hypot(dx, dy)))
+        self.recorder.send_columns(f"{ENTITY.error}/heading_deg", tc, rr.Scalars.columns(scalars=dpsi))
+        start = max(lo - 1, 0)
+        track = np.asarray(s.eta[start:hi])[:, :2]
+        self.recorder.set_time(t[-1])
+        self.recorder.log(f"{ENTITY.track}/{lo:07d}", rr.LineStrips2D([track], colors=[[120, 120, 120]]))
+        s.sent = hi
+        self.recorder.flush(t[-1])
+
+    def wait_command(self, st: VesselState) -> ThrusterCommand:
+        """Lockstep: block until command ``st.step`` arrives; resend the state while waiting."""
+        waited = 0.0
+        deadline = self.sc.run.step_timeout_s
+        while True:
+            try:
+                item = self.inbox.get(timeout=RESEND_S)
+            except queue.Empty:
+                waited += RESEND_S
+                self.supervisor.check_processes()
+                if waited >= deadline:
+                    raise ParticipantStalled("controller", f"controller sent no command for step {st.step} "
+                                             f"within {deadline:.0f} s (run.step_timeout_s)")
+                self.bus.publish(self.bus.keys.state, st)
+                continue
+            cmd = self._handle(item)
+            if cmd is not None and cmd.step == st.step:
+                return cmd
+
+    def _handle(self, item) -> ThrusterCommand | None:
+        kind = item[0]
+        if kind == "command":
+            return item[1]
+        if kind == "lost":
+            _, role, reason = item
+            raise ParticipantLost(role, f"participant {role!r} lost: {reason}")
+        if kind == "event":
+            ev: Event = item[1]
+            self._record_event(ev)
+        return None
+
+    def drain(self) -> ThrusterCommand | None:
+        """Realtime: the newest command in the inbox (events recorded, losses raised)."""
+        latest = None
+        while True:
+            try:
+                item = self.inbox.get_nowait()
+            except queue.Empty:
+                return latest
+            cmd = self._handle(item)
+            if cmd is not None and (latest is None or cmd.step >= latest.step):
+                latest = cmd
+
+    def command_vector(self, cmd: ThrusterCommand) -> list[float]:
+        missing = [n for n in self.params.commands if n not in cmd.values]
+        if missing:
+            raise CoSimError(f"command for step {cmd.step} lacks {', '.join(missing)}")
+        return [float(cmd.values[n]) for n in self.params.commands]
+
+    # -- the loop ---------------------------------------------------------------------------------
+    def loop(self) -> None:
+        sc, h = self.sc, self.h
+        spc = sc.steps_per_control
+        monitor = DockMonitor(sc.dock.pose, sc.dock.position_tolerance_m, math.radians(sc.dock.heading_tolerance_deg),
+                              sc.dock.speed_tolerance, sc.dock.hold_s,
+                              rest_arm_m=float(np.max(np.abs(self.params.hull[:, 0]))))
+        zero = [0.0] * len(self.params.commands)
+        u = zero
+        latest: ThrusterCommand | None = None
+        last_cmd_wall = time.monotonic()
+        wall0 = time.monotonic()
+        max_steps = self.sc.max_steps if self.opts.max_time_s is None else int(self.opts.max_time_s / h + 1e-9)
+        while True:
+            t_step0 = time.perf_counter()
+            st = self.read_state()
+            t_fmu = time.perf_counter() - t_step0
+            self.record_state(st)
+            if monitor.update(st.t, st.eta, st.nu):
+                self.reached_at = monitor.since
+                self.exit_reason = "reached" if sc.planner.method == "none" else "docked"
+                self.event(self.exit_reason, f"within {sc.dock.position_tolerance_m} m and "
+                           f"{sc.dock.heading_tolerance_deg} deg, at rest, for {sc.dock.hold_s} s",
+                           reached_at_s=monitor.since)
+                break
+            if self.k >= max_steps:
+                self.exit_reason = "time_limit"
+                self.event("time_limit", f"not reached within {self.k * h:.1f} s")
+                break
+            if self.pace == "realtime":
+                target = wall0 + st.t / self.factor
+                delay = target - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            self.bus.publish(self.bus.keys.state, st)
+            if self.pace == "lockstep":
+                if self.k % spc == 0:
+                    u = self.command_vector(self.wait_command(st))
+                else:
+                    self.drain_events_only()
+            else:
+                cmd = self.drain()
+                self.supervisor.check_processes()
+                if cmd is not None and (latest is None or cmd.step > latest.step):
+                    latest, last_cmd_wall = cmd, time.monotonic()
+                    u = self.command_vector(cmd)
+                elif time.monotonic() - last_cmd_wall > sc.run.step_timeout_s:
+                    raise ParticipantStalled("controller", f"no command for {sc.run.step_timeout_s:.0f} s (realtime)")
+            self.series.u.append(u)
+            t1 = time.perf_counter()
+            self.plant.set_inputs(u)
+            self.plant.do_step(self.k * h, h)
+            t_fmu += time.perf_counter() - t1
+            self.k += 1
+            self.overheads.append(time.perf_counter() - t_step0 - t_fmu)
+        self.sim_wall = time.monotonic() - wall0
+        try:
+            self.plant.set_inputs(zero)
+        except PlantError:
+            pass
+
+    def drain_events_only(self) -> None:
+        while True:
+            try:
+                item = self.inbox.get_nowait()
+            except queue.Empty:
+                return
+            self._handle(item)
+
+    # -- summary ----------------------------------------------------------------------------------
+    def summary(self, wall_total: float) -> dict:
+        sc = self.sc
+        s = self.series
+        t = np.asarray(s.t)
+        eta = np.asarray(s.eta) if s.eta else np.zeros((0, 3))
+        nu = np.asarray(s.nu) if s.nu else np.zeros((0, 3))
+        harbor = Polygon(sc.harbor.polygon)
+        obstacles = [(Polygon(o.polygon), o.velocity if o.kind == "moving" else (0.0, 0.0)) for o in sc.obstacles]
+        if len(t):
+            clear, what = clearance(t, eta, self.params.hull, harbor, obstacles)
+            i = int(np.argmin(clear))
+            min_clear, min_what, min_t = float(clear[i]), what[i], float(t[i])
+            pos_err = float(math.hypot(eta[-1, 0] - sc.dock.pose[0], eta[-1, 1] - sc.dock.pose[1]))
+            head_err = float(abs(math.degrees((eta[-1, 2] - sc.dock.pose[2] + math.pi) % (2 * math.pi) - math.pi)))
+        else:
+            min_clear, min_what, min_t, pos_err, head_err = None, None, None, None, None
+        sim_time = self.k * self.h
+        participants = [{"role": "orchestrator", "pid": os.getpid(), "host": socket.gethostname()}]
+        if self.supervisor is not None:
+            for role, hd in self.supervisor.participants.items():
+                participants.append({
+                    "role": role,
+                    "pid": hd.info.pid if hd.info else (hd.process.pid if hd.process else None),
+                    "host": hd.info.host if hd.info else None,
+                })
+        reached = self.exit_reason in ("reached", "docked")
+        return {
+            "scenario": sc.name,
+            "scenario_file": str(sc.source),
+            "run_id": self.run_id,
+            "vessel": sc.vessel.model,
+            "fmu": str(self.plant.path) if self.plant else None,
+            "method": None if sc.planner.method == "none" else sc.planner.method,
+            "control": sc.control.mode,
+            "pace": self.pace if self.pace == "lockstep" else f"realtime:{self.factor:g}",
+            "reached": reached,
+            "docked": reached and sc.planner.method != "none",
+            "time_to_target_s": self.reached_at if reached else None,
+            "final_position_error_m": pos_err,
+            "final_heading_error_deg": head_err,
+            "final_speed_m_s": float(math.hypot(nu[-1, 0], nu[-1, 1])) if len(nu) else None,
+            "min_clearance_m": min_clear,
+            "min_clearance_against": min_what,
+            "min_clearance_t_s": min_t,
+            "collided": bool(min_clear is not None and min_clear < 0),
+            "sim_time_s": sim_time,
+            "wall_time_s": wall_total,
+            "loop_wall_time_s": self.sim_wall,
+            "real_time_factor": sim_time / self.sim_wall if self.sim_wall > 0 else None,
+            "steps": self.k,
+            "step_overhead_ms": {k: (v * 1e3 if v is not None else None)
+                                 for k, v in percentiles(self.overheads).items()},
+            "participants": participants,
+            "events": self.events,
+            "exit_reason": self.exit_reason,
+            "failure": self.failure,
+            "host": {"python": platform.python_version(), "machine": platform.machine()},
+        }
+
+
+def write_trajectory(path: Path, s: _Series, command_names) -> None:
+    """The simulated trajectory as CSV: t, eta, nu, and the command applied from each sample on."""
+    with open(path, "w") as fh:
+        fh.write(",".join(["t", "x", "y", "psi", "u", "v", "r", *command_names]) + "\n")
+        for i, t in enumerate(s.t):
+            u = s.u[i] if i < len(s.u) else [""] * len(command_names)
+            fh.write(",".join(repr(float(x)) for x in (t, *s.eta[i], *s.nu[i])) + ","
+                     + ",".join("" if v == "" else repr(float(v)) for v in u) + "\n")
+
+
+def _closed(pts) -> np.ndarray:
+    a = np.asarray(pts, dtype=float)
+    return np.vstack([a, a[:1]])
+
+
+# ---------------------------------------------------------------------------------------------------------
+def main(opts: RunOptions) -> int:
+    """Run one scenario; returns the exit code (see the module docstring)."""
+    wall_start = time.monotonic()
+    try:
+        sc = load_scenario(opts.scenario)
+        overrides = {}
+        if opts.method:
+            overrides["planner"] = {"method": opts.method}
+        if opts.pace:
+            overrides.setdefault("run", {})["pace"] = opts.pace
+        if overrides:
+            sc = with_overrides(sc, **overrides)
+        run_id = validate_run_id(opts.run_id or f"{sc.name[:40]}-{uuid.uuid4().hex[:8]}")
+    except (ScenarioError, ValueError) as exc:
+        _log.error("%s", exc)
+        print(f"berth run: {exc}", flush=True)
+        return EXIT_BAD_INPUT
+    out_dir = Path(opts.out_dir or Path("runs") / run_id)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    handler = _setup_logging(out_dir)
+    run = _Run(sc, opts, run_id, out_dir)
+    code = EXIT_FAILURE
+    try:
+        _log.info("run %s: scenario %s, pace %s, out %s", run_id, sc.source, run.pace, out_dir)
+        try:
+            run.setup_plant()
+        except PlantError as exc:
+            run.exit_reason, run.failure = "bad_fmu", str(exc)
+            _log.error("%s", exc)
+            print(f"berth run: {exc}", flush=True)
+            code = EXIT_BAD_INPUT
+            return code
+        run.log_static()
+        endpoint = run.setup_bus()
+        run.supervisor = Supervisor(run.bus, sc.roles, run.inbox, out_dir, spawn=opts.spawn, connect=endpoint)
+        print(f"berth run: run id {run_id}, endpoint {endpoint}, out {out_dir}", flush=True)
+        run.supervisor.start(run_id, sc.run.startup_timeout_s)
+        run.event("run_started", f"pace {run.pace}", participants=list(sc.roles))
+        run.loop()
+        code = EXIT_REACHED if run.exit_reason in ("reached", "docked") else EXIT_NOT_REACHED
+    except CoSimError as exc:
+        run.exit_reason = exc.exit_reason
+        run.failure = str(exc)
+        kind = {"participant_lost": "participant_lost", "participant_stalled": "participant_stalled",
+                "plant_error": "plant_error"}.get(exc.exit_reason, "info")
+        extra = {"role": exc.role} if hasattr(exc, "role") else {}
+        run.event(kind, str(exc), **extra)
+        if run.plant is not None and run.plant.fmu is not None:
+            try:
+                run.plant.set_inputs([0.0] * len(run.params.commands))
+            except PlantError:
+                pass
+        _log.error("run failed: %s", exc)
+        code = EXIT_FAILURE
+    except KeyboardInterrupt:
+        run.exit_reason, run.failure = "interrupted", "interrupted by the user"
+        code = EXIT_FAILURE
+    except Exception as exc:  # a bug: still write what we have
+        _log.exception("orchestrator error")
+        run.exit_reason, run.failure = "internal_error", f"{type(exc).__name__}: {exc}"
+        code = EXIT_FAILURE
+    finally:
+        _finish(run, wall_start)
+        logging.getLogger().removeHandler(handler)
+        handler.close()
+    return code
+
+
+def _finish(run: _Run, wall_start: float) -> None:
+    """End the run: tell the participants, collect their recordings, merge, write the summary."""
+    try:
+        if run.bus is not None:
+            run.event("run_end", run.exit_reason)
+            if run.supervisor is not None:
+                alive = [r for r, hd in run.supervisor.participants.items() if hd.alive]
+                missing = run.collector.wait_final(alive, timeout_s=15.0)
+                if missing:
+                    _log.warning("no final recording segment from %s", ", ".join(missing))
+                run.supervisor.stop()
+    except Exception:
+        _log.exception("error while stopping participants")
+    try:
+        run.flush_series()
+    except Exception:
+        _log.exception("error while flushing the recording")
+    summary = run.summary(time.monotonic() - wall_start)
+    try:
+        run.recorder.close()
+        parts = sorted(run.parts.glob("*.rrd"))
+        bad = merge_segments(parts, run.out / "recording.rrd")
+        summary["recording"] = {"path": str(run.out / "recording.rrd"), "segments": len(parts),
+                                "unreadable_segments": [p.name for p in bad]}
+    except Exception as exc:
+        _log.exception("could not merge the recording")
+        summary["recording"] = {"path": None, "error": str(exc)}
+    if run.plant is not None:
+        run.plant.close()
+    if run.bus is not None:
+        run.bus.close()
+    try:
+        write_trajectory(run.out / "trajectory.csv", run.series, run.params.commands)
+    except Exception:
+        _log.exception("could not write the trajectory")
+    (run.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _log.info("run %s ended: %s; summary %s", run.run_id, summary["exit_reason"], run.out / "summary.json")

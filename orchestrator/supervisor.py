@@ -1,0 +1,161 @@
+"""Starting, watching and stopping the participant processes of a run.
+
+A participant is known by its role. The supervisor spawns it (or, with ``spawn=False``, waits for it to be
+started by hand, e.g. on another host), waits for its ``alive/<role>`` liveliness token, asks its
+``info/<role>`` for pid and host, and from then on reports a lost token or an exited process as
+``("lost", role, reason)`` on the run's inbox. It never decides what to do about it: the run loop does.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from messages.bus import Bus
+from messages.types import ParticipantInfo
+
+from .errors import StartupError
+
+__all__ = ["Supervisor", "ParticipantHandle"]
+
+_log = logging.getLogger("berth.supervisor")
+
+
+@dataclass
+class ParticipantHandle:
+    role: str
+    process: subprocess.Popen | None = None
+    log_path: Path | None = None
+    info: ParticipantInfo | None = None
+    alive: bool = False
+    lost_reason: str = ""
+
+
+@dataclass
+class Supervisor:
+    bus: Bus
+    roles: tuple[str, ...]
+    inbox: "queue.Queue"
+    """Where ("lost", role, reason) notifications go."""
+    out_dir: Path
+    spawn: bool = True
+    connect: str = ""
+    """The endpoint spawned participants connect to."""
+    participants: dict[str, ParticipantHandle] = field(default_factory=dict)
+    _running: bool = False
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _alive_changed: threading.Condition = field(default_factory=threading.Condition)
+
+    def __post_init__(self) -> None:
+        self.participants = {r: ParticipantHandle(r) for r in self.roles}
+        self.bus.watch_alive(self._on_alive)
+
+    # -- liveliness -------------------------------------------------------------------------------
+    def _on_alive(self, role: str, alive: bool) -> None:
+        h = self.participants.get(role)
+        if h is None:
+            return
+        with self._alive_changed:
+            was = h.alive
+            h.alive = alive
+            self._alive_changed.notify_all()
+        if was and not alive and self._running:
+            h.lost_reason = h.lost_reason or "liveliness token lost"
+            self.inbox.put(("lost", role, self._why_lost(h)))
+
+    def _why_lost(self, h: ParticipantHandle) -> str:
+        if h.process is not None:
+            try:
+                rc = h.process.wait(timeout=0.5)
+                return f"process {h.process.pid} exited with code {rc}" + (
+                    f" (killed by signal {-rc})" if rc < 0 else "")
+            except subprocess.TimeoutExpired:
+                return f"liveliness token lost; process {h.process.pid} still running (frozen or link broken)"
+        return "liveliness token lost (process died, froze or its link broke)"
+
+    # -- start ------------------------------------------------------------------------------------
+    def start(self, run: str, timeout_s: float, extra_args: dict[str, list[str]] | None = None) -> None:
+        """Spawn (if asked) and wait until every role is alive; raises StartupError naming who is missing."""
+        if self.spawn:
+            for role in self.roles:
+                self._spawn(role, run, (extra_args or {}).get(role, []))
+        else:
+            _log.info("waiting for participants started by hand: %s; start each with:\n%s", ", ".join(self.roles),
+                      "\n".join(f"  berth {r} --run {run} --connect {self.connect}" for r in self.roles))
+        deadline = time.monotonic() + timeout_s
+        with self._alive_changed:
+            while True:
+                missing = [r for r, h in self.participants.items() if not h.alive]
+                if not missing:
+                    break
+                for r in missing:
+                    p = self.participants[r].process
+                    if p is not None and p.poll() is not None:
+                        raise StartupError(
+                            f"participant {r!r} exited with code {p.returncode} before joining the run; "
+                            f"see {self.participants[r].log_path}")
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise StartupError(
+                        f"participant(s) {', '.join(missing)} did not join run {run!r} within {timeout_s:.0f} s "
+                        f"(no liveliness token on berth/{run}/alive/<role>)"
+                        + ("" if self.spawn else f"; start them with: berth <role> --run {run} --connect {self.connect}"))
+                self._alive_changed.wait(min(left, 0.2))
+        for role, h in self.participants.items():
+            infos = self.bus.query(self.bus.keys.info(role), ParticipantInfo, timeout_s=2.0)
+            h.info = infos[0] if infos else None
+        self._running = True
+
+    def _spawn(self, role: str, run: str, extra: list[str]) -> None:
+        log_path = self.out_dir / f"{role}.log"
+        cmd = [sys.executable, "-m", role, "--run", run, "--connect", self.connect, *extra]
+        env = dict(os.environ)
+        env.setdefault("PYTHONUNBUFFERED", "1")
+        fh = open(log_path, "ab")
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
+                                start_new_session=True)
+        fh.close()
+        h = self.participants[role]
+        h.process, h.log_path = proc, log_path
+        _log.info("spawned %s (pid %d): %s", role, proc.pid, " ".join(cmd))
+
+    # -- running ----------------------------------------------------------------------------------
+    def check_processes(self) -> None:
+        """Report spawned processes that exited (in case their token loss is slower than the exit)."""
+        for role, h in self.participants.items():
+            if self._running and h.process is not None and h.alive and h.process.poll() is not None:
+                with self._alive_changed:
+                    h.alive = False
+                self.inbox.put(("lost", role, f"process {h.process.pid} exited with code {h.process.returncode}"))
+
+    def stop(self, grace_s: float = 10.0) -> None:
+        """Wait for spawned participants to exit by themselves (after run_end), then terminate stragglers."""
+        self._running = False
+        deadline = time.monotonic() + grace_s
+        for h in self.participants.values():
+            p = h.process
+            if p is None:
+                continue
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                _log.warning("%s did not exit after run_end; terminating it", h.role)
+                p.terminate()
+                try:
+                    p.wait(timeout=3)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+
+    def wait_alive_gone(self, role: str, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        with self._alive_changed:
+            while self.participants[role].alive and time.monotonic() < deadline:
+                self._alive_changed.wait(0.05)
+        return not self.participants[role].alive
