@@ -1,0 +1,38 @@
+"""Helpers shared by the plant integrators (``milliampere``, ``northern_clipper``): substep split, input checks.
+
+Standard library only; bundled flat into the FMUs next to the dynamics modules.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+__all__ = ["substeps", "finite_floats"]
+
+
+def substeps(t_span: float, h_int: float) -> tuple[int, float]:
+    """Number of RK4 substeps of ``h_int`` (s) over ``t_span`` (s) and the length of the last, shortened one.
+
+    The substeps sum to exactly ``t_span``, so a plant's state is exact at every communication point whatever
+    the communication step. ``t_span == 0`` gives no substep.
+    """
+    if not (math.isfinite(h_int) and h_int > 0.0):
+        raise ValueError(f"h_int must be a finite step > 0 s, got {h_int!r}")
+    if not (math.isfinite(t_span) and t_span >= 0.0):
+        raise ValueError(f"t_span must be a finite duration >= 0 s, got {t_span!r}")
+    if t_span == 0.0:
+        return 0, 0.0
+    # The tolerance absorbs round-off in the ratio (0.1 / 0.01 = 10.000000000000002 is 10 substeps, not 11).
+    n = max(1, math.ceil(t_span / h_int - 1e-9))
+    return n, t_span - (n - 1) * h_int
+
+
+def finite_floats(values: Sequence[float], size: int, what: str) -> list[float]:
+    """``values`` as a list of ``size`` Python floats; ValueError naming ``what`` if the size or a value is wrong."""
+    out = [float(c) for c in values]
+    if len(out) != size:
+        raise ValueError(f"{what} must have {size} components, got {len(out)}")
+    for i, c in enumerate(out):
+        if not math.isfinite(c):
+            raise ValueError(f"{what}[{i}] = {c!r} is not finite")
+    return out

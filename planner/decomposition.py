@@ -1,0 +1,442 @@
+"""Tangential decomposition of a harbor into overlapping obstacle-free convex regions (method A, thesis 3.2.3).
+
+Each obstacle edge, extended into a line (a "tangent", eq. 3.2.18), bounds a half-plane of the harbor beyond
+that edge. If no other obstacle reaches into it, that half-plane is a region. Otherwise Algorithm 2 applies,
+generalised here from axis-aligned squares to convex obstacles with edges in any direction: the obstacles
+that intrude are sorted by how far beyond the tangent they start, and up to ``n_o + 1`` candidate regions are
+made per tangent,
+
+- candidate 0: every intruder is cut away by one of its own edge lines, greedily, nearest first;
+- candidate i (1..n_o): the i-th nearest intruder is cut by its *opposite-side* tangent (the edge whose
+  outward normal points most against the tangent's normal, i.e. the edge facing back at the obstacle),
+  which bounds the strip between the two obstacles; the intruders still inside are then cut greedily.
+
+A greedy cut uses, among the intruder's edges that keep the tangent's seed point (just outside the middle
+of the generating edge), the one leaving the largest area: "the largest regions bounded by the
+opposite-side tangents of the other obstacles". So every candidate touches its generating edge, and
+regions around neighbouring obstacles overlap, which is what the waypoints of method A need.
+
+Non-convex harbors: the workspace is the harbor's convex hull, and the land inside it (quay pockets, piers,
+islands = holes) is split into convex pieces (``geometry.convex_pieces``) that are treated exactly like
+obstacles. Their edges make tangents too, so the quay's own corners cut the harbor. (Splitting the water into
+convex pieces instead would give pieces that only touch, never overlap.) Non-convex obstacles are split the
+same way.
+
+Every candidate is verified independently with shapely before use (convex, area above a floor, inside the
+harbor, intersection area with every obstacle within tolerance); failures are counted and discarded.
+Regions contained in a larger one are dropped. Finally, free water that no tangent region covers (possible
+between obstacles placed diagonally) is filled, unless ``fill_gaps=False``: a grid sample left uncovered
+seeds a cell built by the same greedy cuts around that point (not in the thesis; reported in ``n_fill``).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPolygon, Polygon
+
+from planner.geometry import (
+    _area,
+    _clip,
+    _strip_collinear,
+    as_polygon,
+    as_vertices,
+    convex_pieces,
+    free_space,
+    halfspaces,
+    is_convex,
+    points_in_halfspaces,
+    signed_area,
+)
+
+__all__ = ["Decomposition", "Region", "coverage", "decompose", "verify_region"]
+
+
+@dataclass(frozen=True, eq=False)
+class Region:
+    """One obstacle-free convex region S_{k,s} of the decomposition."""
+
+    vertices: np.ndarray = field(repr=False)
+    """Vertices, counter-clockwise, (k, 2), metres."""
+    A: np.ndarray = field(repr=False)
+    """Unit outward edge normals, (m, 2): the region is ``A p <= b`` (eq. 3.2.22)."""
+    b: np.ndarray = field(repr=False)
+    """Edge offsets, (m,), metres."""
+    area: float
+    """Area, m^2."""
+    source: tuple[int, int, int]
+    """(blocker, edge, candidate) of the tangent that made it (Algorithm 2); (-1, -1, s) for gap-fill cell s."""
+
+    @property
+    def polygon(self) -> Polygon:
+        """The region as a shapely Polygon."""
+        return Polygon(self.vertices)
+
+    @property
+    def centroid(self) -> np.ndarray:
+        """Area centroid (x, y), metres."""
+        c = self.polygon.centroid
+        return np.array([c.x, c.y])
+
+    def contains(self, points, tol: float = 1e-9) -> np.ndarray | bool:
+        """Whether points ``(2,)`` / ``(..., 2)`` lie in the region, within ``tol`` metres."""
+        return points_in_halfspaces(self.A, self.b, points, tol)
+
+
+@dataclass(frozen=True, eq=False)
+class Decomposition:
+    """Result of ``decompose``: the regions and what they were made from."""
+
+    harbor: Polygon = field(repr=False)
+    """The harbor as given (may be non-convex, holes are islands)."""
+    obstacles: tuple[Polygon, ...] = field(repr=False)
+    """The obstacles as given."""
+    workspace: np.ndarray = field(repr=False)
+    """Convex hull of the harbor, CCW (k, 2): the set S_s that the tangents cut."""
+    blockers: tuple[np.ndarray, ...] = field(repr=False)
+    """Convex pieces the regions must avoid: obstacle pieces, then land pieces inside the workspace."""
+    blocker_labels: tuple[str, ...]
+    """What each blocker is: "obstacle i", "obstacle i piece j" or "land j"."""
+    regions: tuple[Region, ...] = field(repr=False)
+    """Verified, deduplicated regions."""
+    free: Polygon | MultiPolygon = field(repr=False)
+    """Free space: harbor minus obstacles."""
+    n_candidates: int
+    """Candidate regions generated by the tangents (Algorithm 2), before verification and deduplication."""
+    n_rejected: int
+    """Candidates (and fill cells) that failed verification."""
+    n_duplicates: int
+    """Verified candidates dropped because a larger region contains them."""
+    n_fill: int
+    """Gap-fill cells kept (0 when the tangents already cover the free space)."""
+
+    def region_vertices(self) -> list[np.ndarray]:
+        """Vertex arrays of all regions, (k, 2) each, metres (for recording)."""
+        return [r.vertices for r in self.regions]
+
+    def coverage(self, margin: float | None = None) -> float:
+        """Fraction of the free space, shrunk by ``margin`` metres, covered by the union of the regions."""
+        return coverage(self, margin)
+
+
+def decompose(
+    harbor,
+    obstacles: Iterable = (),
+    *,
+    fill_gaps: bool = True,
+    fill_margin: float | None = None,
+    fill_samples: int = 2000,
+    min_area_fraction: float = 1e-6,
+    tol: float = 1e-9,
+) -> Decomposition:
+    """Tangential decomposition (thesis 3.2.3, eq. 3.2.18, Algorithm 2 generalised) of ``harbor`` minus ``obstacles``.
+
+    ``harbor``: polygon, metres, may be non-convex or have holes. ``obstacles``: polygons, metres (convex;
+    non-convex ones are split). ``fill_gaps``: add seeded cells where free water (shrunk by ``fill_margin``,
+    default 0.5 % of the harbor's extent) is left uncovered, sampled on a grid of about ``fill_samples``
+    points. ``min_area_fraction``: regions smaller than this fraction of the workspace area are dropped.
+    ``tol``: relative geometric tolerance (lengths scale with the harbor extent, areas with its area).
+    Raises ``GeometryError`` for invalid polygons.
+    """
+    h = as_polygon(harbor)
+    obs = tuple(as_polygon(o) for o in obstacles)
+    hull = h.convex_hull
+    workspace = as_vertices(hull)
+    if signed_area(workspace) < 0:
+        workspace = workspace[::-1]
+    ext = max(float(np.ptp(workspace[:, 0])), float(np.ptp(workspace[:, 1])))
+    eps = tol * ext
+    area_tol = tol * hull.area
+    min_area = max(min_area_fraction * hull.area, area_tol)
+
+    blockers, labels = [], []
+    for i, o in enumerate(obs):
+        pieces = convex_pieces(o)
+        for j, p in enumerate(pieces):
+            blockers.append(p)
+            labels.append(f"obstacle {i}" if len(pieces) == 1 else f"obstacle {i} piece {j}")
+    pockets = hull.difference(h)
+    if not pockets.is_empty and pockets.area > area_tol:
+        for j, p in enumerate(convex_pieces(pockets)):
+            blockers.append(p)
+            labels.append(f"land {j}")
+    convs = [_Convex(p, eps) for p in blockers]
+
+    ws = _Convex(workspace, eps)
+    ws_cons = [(nx, ny, c) for nx, ny, c, _, _ in ws.edges]  # constraints are (ax, ay, b): ax x + ay y <= b
+    ws_list = list(ws.verts)
+    ctx = _Context(convs, eps, area_tol, min_area)
+
+    candidates: list[tuple[list, list, tuple[int, int, int]]] = []
+    for k, blk in enumerate(convs):
+        for e, (nx, ny, c, mx, my) in enumerate(blk.edges):
+            p0 = _clip(ws_list, -nx, -ny, -c, eps)
+            if len(p0) < 3 or _area(p0) <= min_area:
+                continue
+            cons0 = ws_cons + [(-nx, -ny, -c)]
+            seed = (mx + nx * 1e-6 * ext, my + ny * 1e-6 * ext)
+            intruders = [j for j in range(len(convs)) if j != k and ctx.intrudes(p0, cons0, j)]
+            intruders.sort(key=lambda j: min(nx * x + ny * y for x, y in convs[j].verts) - c)
+            for ci in range(len(intruders) + 1):
+                poly, cons = p0, cons0
+                forced = None
+                if ci > 0:
+                    forced = intruders[ci - 1]
+                    fx, fy, fc, _, _ = min(convs[forced].edges, key=lambda ed: ed[0] * nx + ed[1] * ny)
+                    if fx * seed[0] + fy * seed[1] < fc - eps:
+                        continue
+                    poly = _clip(poly, -fx, -fy, -fc, eps)
+                    cons = cons + [(-fx, -fy, -fc)]
+                    if len(poly) < 3 or _area(poly) <= min_area:
+                        continue
+                cut = ctx.cut_away(poly, cons, [j for j in intruders if j != forced], seed)
+                if cut is not None:
+                    candidates.append((cut[0], cut[1], (k, e, ci)))
+    if not convs:
+        candidates.append((ws_list, ws_cons, (-1, -1, 0)))
+    n_candidates = len(candidates)
+
+    verifier = _Verifier(h, obs, area_tol, min_area)
+    kept: list[tuple[list, list, tuple[int, int, int]]] = []
+    store = _ContainmentIndex(eps)
+    n_rejected = n_duplicates = 0
+    for poly, cons, src in sorted(candidates, key=lambda cand: -_area(cand[0])):
+        if store.contained(poly):
+            n_duplicates += 1
+            continue
+        if verifier.reason(poly) is not None:
+            n_rejected += 1
+            continue
+        store.add(cons)
+        kept.append((poly, cons, src))
+
+    free = free_space(h, obs)
+    n_fill = 0
+    if fill_gaps and not free.is_empty:
+        margin = 0.005 * ext if fill_margin is None else fill_margin
+        cells, rejected = _fill(free, margin, fill_samples, kept, ws_list, ws_cons, ctx, verifier, store)
+        n_fill, n_rejected = len(cells), n_rejected + rejected
+        kept += cells
+
+    regions = tuple(_region(poly, src, tol) for poly, _, src in kept)
+    return Decomposition(
+        harbor=h,
+        obstacles=obs,
+        workspace=workspace,
+        blockers=tuple(blockers),
+        blocker_labels=tuple(labels),
+        regions=regions,
+        free=free,
+        n_candidates=n_candidates,
+        n_rejected=n_rejected,
+        n_duplicates=n_duplicates,
+        n_fill=n_fill,
+    )
+
+
+def coverage(decomposition: Decomposition, margin: float | None = None) -> float:
+    """Covered fraction of the free space shrunk by ``margin`` metres (default 0.5 % of the harbor extent).
+
+    ``area(union(regions) ∩ free.buffer(-margin)) / area(free.buffer(-margin))``; 1.0 when that shrunk free
+    space is empty.
+    """
+    ws = decomposition.workspace
+    ext = max(float(np.ptp(ws[:, 0])), float(np.ptp(ws[:, 1])))
+    margin = 0.005 * ext if margin is None else margin
+    target = decomposition.free.buffer(-margin) if margin > 0 else decomposition.free
+    if target.is_empty or target.area <= 0:
+        return 1.0
+    if not decomposition.regions:
+        return 0.0
+    union = shapely.union_all([r.polygon for r in decomposition.regions])
+    return float(union.intersection(target).area / target.area)
+
+
+def verify_region(vertices, harbor, obstacles: Iterable = (), area_tol: float = 1e-6) -> str | None:
+    """Why ``vertices`` is not a usable region, or None if it is convex, inside ``harbor`` and obstacle-free.
+
+    Independent of how the region was made: shapely areas of the part outside the harbor and of the
+    intersection with each obstacle must not exceed ``area_tol`` (m^2).
+    """
+    return _Verifier(as_polygon(harbor), tuple(as_polygon(o) for o in obstacles), area_tol, 0.0).reason(
+        [tuple(p) for p in as_vertices(vertices)]
+    )
+
+
+class _Convex:
+    """A convex polygon prepared for the pure-Python inner loops: CCW vertices, edges, bounding box."""
+
+    __slots__ = ("verts", "edges", "bbox")
+
+    def __init__(self, vertices: np.ndarray, eps: float) -> None:
+        v = np.asarray(vertices, dtype=float)
+        if signed_area(v) < 0:
+            v = v[::-1]
+        verts = _strip_collinear([tuple(map(float, p)) for p in v], 1e-12)
+        self.verts = verts
+        edges = []
+        for (ax, ay), (bx, by) in zip(verts, verts[1:] + verts[:1]):
+            dx, dy = bx - ax, by - ay
+            length = math.hypot(dx, dy)
+            if length <= eps:
+                continue
+            nx, ny = dy / length, -dx / length  # outward normal of a CCW polygon
+            edges.append((nx, ny, nx * ax + ny * ay, 0.5 * (ax + bx), 0.5 * (ay + by)))
+        self.edges = edges
+        xs, ys = [p[0] for p in verts], [p[1] for p in verts]
+        self.bbox = (min(xs), min(ys), max(xs), max(ys))
+
+
+class _Context:
+    """Intrusion tests and greedy cuts against the blockers (pure Python: polygons have a handful of vertices)."""
+
+    def __init__(self, convs: list[_Convex], eps: float, area_tol: float, min_area: float) -> None:
+        self.convs, self.eps, self.area_tol, self.min_area = convs, eps, area_tol, min_area
+
+    def intrudes(self, poly: list, cons: list, j: int) -> bool:
+        """Whether blocker ``j`` overlaps the interior of ``poly`` (= the intersection of ``cons``)."""
+        blk, eps = self.convs[j], self.eps
+        x0, y0, x1, y1 = blk.bbox
+        xs, ys = [p[0] for p in poly], [p[1] for p in poly]
+        if min(xs) >= x1 - eps or max(xs) <= x0 + eps or min(ys) >= y1 - eps or max(ys) <= y0 + eps:
+            return False
+        for nx, ny, c, _, _ in blk.edges:
+            if min(nx * x + ny * y for x, y in poly) >= c - eps:
+                return False
+        piece = blk.verts
+        for ax, ay, b in cons:
+            piece = _clip(piece, ax, ay, b, eps)
+            if len(piece) < 3:
+                return False
+        return _area(piece) > self.area_tol
+
+    def cut_away(self, poly: list, cons: list, blockers: list[int], seed: tuple[float, float]):
+        """Cut each blocker still inside ``poly`` by its edge line keeping ``seed`` and the most area.
+
+        Returns ``(poly, cons)`` or None when some blocker cannot be cut away (the seed is inside it) or the
+        region vanishes.
+        """
+        eps = self.eps
+        for j in blockers:
+            if not self.intrudes(poly, cons, j):
+                continue
+            best, best_area, best_con = None, -1.0, None
+            for nx, ny, c, _, _ in self.convs[j].edges:
+                if nx * seed[0] + ny * seed[1] < c - eps:
+                    continue
+                q = _clip(poly, -nx, -ny, -c, eps)
+                a = _area(q) if len(q) >= 3 else 0.0
+                if a > best_area:
+                    best, best_area, best_con = q, a, (-nx, -ny, -c)
+            if best is None or best_area <= self.min_area:
+                return None
+            poly, cons = best, cons + [best_con]
+        return poly, cons
+
+
+class _ContainmentIndex:
+    """Half-space forms of the kept regions, to test quickly whether a new polygon lies inside one of them."""
+
+    def __init__(self, eps: float) -> None:
+        self.eps = eps
+        self.rows: list[tuple[float, float, float]] = []
+        self.starts: list[int] = []
+        self._cache = None
+
+    def add(self, cons: list) -> None:
+        self.starts.append(len(self.rows))
+        self.rows.extend(cons)
+        self._cache = None
+
+    def contained(self, poly: list) -> bool:
+        if not self.rows:
+            return False
+        if self._cache is None:
+            self._cache = np.asarray(self.rows, dtype=float), np.asarray(self.starts)
+        rows, starts = self._cache
+        v = np.asarray(poly, dtype=float)
+        viol = np.any(v @ rows[:, :2].T > rows[:, 2] + self.eps, axis=0)
+        return bool(np.any(~np.logical_or.reduceat(viol, starts)))
+
+    def covered(self, points: np.ndarray) -> np.ndarray:
+        """Which points lie in at least one stored region."""
+        if not self.rows:
+            return np.zeros(len(points), dtype=bool)
+        rows = np.asarray(self.rows, dtype=float)
+        viol = points @ rows[:, :2].T > rows[:, 2] + self.eps  # (P, M)
+        return np.any(~np.logical_or.reduceat(viol, np.asarray(self.starts), axis=1), axis=1)
+
+
+class _Verifier:
+    """Independent shapely check of a candidate region (thesis: obstacle-free, convex, inside S_s)."""
+
+    def __init__(self, harbor: Polygon, obstacles: tuple[Polygon, ...], area_tol: float, min_area: float) -> None:
+        self.harbor = harbor
+        self.obstacles = np.array(obstacles, dtype=object)
+        self.area_tol, self.min_area = area_tol, min_area
+        shapely.prepare(harbor)
+
+    def reason(self, poly: list) -> str | None:
+        v = np.asarray(poly, dtype=float)
+        if len(v) < 3 or not is_convex(v):
+            return "not a convex polygon"
+        p = Polygon(v)
+        if not p.is_valid or p.area <= self.min_area:
+            return f"degenerate (area {p.area:.3g} m^2)"
+        outside = p.difference(self.harbor).area
+        if outside > self.area_tol:
+            return f"leaves the harbor ({outside:.3g} m^2 outside)"
+        if len(self.obstacles):
+            over = shapely.area(shapely.intersection(p, self.obstacles))
+            worst = int(np.argmax(over))
+            if over[worst] > self.area_tol:
+                return f"overlaps obstacle {worst} ({over[worst]:.3g} m^2)"
+        return None
+
+
+def _fill(free, margin, samples, kept, ws_list, ws_cons, ctx: _Context, verifier: _Verifier, store: _ContainmentIndex):
+    """Seed cells at grid samples of the shrunk free space that no region covers (largest clearance first)."""
+    target = free.buffer(-margin) if margin > 0 else free
+    if target.is_empty:
+        return [], 0
+    x0, y0, x1, y1 = target.bounds
+    step = math.sqrt(target.area / max(samples, 1))
+    gx = np.arange(x0 + 0.5 * step, x1, step)
+    gy = np.arange(y0 + 0.5 * step, y1, step)
+    pts = np.stack(np.meshgrid(gx, gy, indexing="ij"), axis=-1).reshape(-1, 2)
+    if len(pts) == 0:
+        return [], 0
+    pts = pts[shapely.contains_xy(target, pts[:, 0], pts[:, 1])]
+    open_ = ~store.covered(pts)
+    if not open_.any():
+        return [], 0
+    boundary = free.boundary
+    depth = shapely.distance(shapely.points(pts), boundary)
+    cells, rejected = [], 0
+    limit = 4 * len(ctx.convs) + 8
+    while open_.any() and len(cells) + rejected < limit:
+        i = int(np.flatnonzero(open_)[np.argmax(depth[open_])])
+        seed = (float(pts[i, 0]), float(pts[i, 1]))
+        order = sorted(range(len(ctx.convs)), key=lambda j: max(nx * seed[0] + ny * seed[1] - c for nx, ny, c, _, _ in ctx.convs[j].edges))
+        cut = ctx.cut_away(ws_list, ws_cons, order, seed)
+        open_[i] = False
+        if cut is None or verifier.reason(cut[0]) is not None:
+            rejected += 1
+            continue
+        poly, cons = cut
+        cells.append((poly, cons, (-1, -1, len(cells))))
+        store.add(cons)
+        c = np.asarray(cons, dtype=float)
+        open_ &= ~np.all(pts @ c[:, :2].T <= c[:, 2] + ctx.eps, axis=1)
+    return cells, rejected
+
+
+def _region(poly: list, source: tuple[int, int, int], tol: float) -> Region:
+    v = np.asarray(_strip_collinear(poly, 1e-12), dtype=float)
+    if signed_area(v) < 0:
+        v = v[::-1]
+    A, b = halfspaces(v, tol)
+    return Region(vertices=v, A=A, b=b, area=abs(signed_area(v)), source=source)

@@ -1,0 +1,512 @@
+"""Method B (thesis 3.2.4, 3.2.5): road map, straight-line initial guess, ellipses and the convex spatial set.
+
+``plan_roadmap`` runs the geometry of ``planner.roadmap`` (CDT, medial axis, A*, hull-aware waypoint reduction)
+for one harbor and returns a ``RoadmapPlan``. ``initial_guess`` spreads the reduced waypoints over the OCP
+horizon. ``fit_ellipse`` and ``ellipse_constraint_value`` give the obstacle constraints (eq. 3.2.20-3.2.21), and
+``largest_convex_free_set`` the spatial set S_s of eq. 3.2.23, which for method B only has to exclude land.
+
+Units: metres, seconds, radians; eta = [x north, y east, psi], nu = [u, v, r] in the body frame (Fossen 2011).
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+from shapely.geometry import MultiPoint, Polygon
+from shapely.ops import nearest_points
+
+from .errors import PlannerConfigError, PlanInfeasible
+from .roadmap import (
+    DEFAULT_INFLATION_FRACTIONS,
+    Route,
+    as_polygon,
+    free_space_polygon,
+    hull_half_width,
+    medial_axis,
+    route,
+    triangulate,
+)
+
+__all__ = [
+    "Ellipse",
+    "RoadmapPlan",
+    "ellipse_constraint_value",
+    "fit_ellipse",
+    "initial_guess",
+    "largest_convex_free_set",
+    "plan_roadmap",
+]
+
+
+def _pose(p, what: str) -> np.ndarray:
+    a = np.asarray(p, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise PlannerConfigError(f"{what}: expected a finite pose [x, y, psi] (m, m, rad), got {p!r}")
+    return a
+
+
+def _wrap(a: float | np.ndarray) -> float | np.ndarray:
+    """Angle wrapped to [-pi, pi)."""
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def _axis_angle(a: float) -> float:
+    """Direction of an undirected axis, in (-pi/2, pi/2]."""
+    a = math.remainder(a, math.pi)
+    return a + math.pi if a <= -math.pi / 2 else a
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Road map
+# --------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RoadmapPlan:
+    """Method B's road map for one harbor (thesis 3.2.4, Fig. 3.2.10), metres in the local harbor frame."""
+
+    triangles: tuple[np.ndarray, ...] = field(repr=False)
+    """CDT of the free water, one (3, 2) vertex array per triangle."""
+    nodes: np.ndarray = field(repr=False)
+    """Medial-axis nodes (triangle centroids), shape (n, 2)."""
+    edges: np.ndarray = field(repr=False)
+    """Medial-axis edges as node index pairs, shape (m, 2), int."""
+    path: np.ndarray = field(repr=False)
+    """A* path from the start to the dock position (start, medial-axis points, dock), shape (p, 2); (0, 2) if none."""
+    waypoints: np.ndarray = field(repr=False)
+    """Reduced waypoints (thesis Algorithm 3) from start to dock, shape (k, 2); (0, 2) if no path."""
+    path_cost: float
+    """Length of the A* path (m); inf if no path."""
+    inflation: float
+    """Clearance (m) the reduced waypoints keep from land: ``full_inflation`` unless a narrow passage forced less."""
+    full_inflation: float
+    """Asked clearance (m): hull half-width + margin."""
+    connect_inflation: tuple[float, float]
+    """Clearance (m) at which the start and the dock were joined to the medial axis."""
+    hull_aware: bool
+    """True when A* found a route whose every edge keeps ``full_inflation``."""
+    no_path: bool
+    reason: str = ""
+    """Why there is no path ("" when there is one)."""
+    warnings: tuple[str, ...] = ()
+    """Fallbacks taken (reduced inflation, whole-graph A*), in words."""
+
+
+def plan_roadmap(
+    harbor,
+    obstacles: Iterable,
+    start_pose,
+    dock_pose,
+    hull,
+    *,
+    margin: float = 0.0,
+    max_edge: float | None = None,
+    k_connect: int = 3,
+    inflation_fractions: Sequence[float] = DEFAULT_INFLATION_FRACTIONS,
+    hull_aware: bool = True,
+) -> RoadmapPlan:
+    """Method B's road map from ``start_pose`` to ``dock_pose`` (thesis 3.2.4, Fig. 3.2.10).
+
+    ``harbor`` and each obstacle: shapely Polygon, (n, 2) vertices (m) or an object with ``.polygon``.
+    ``hull``: body-frame hull vertices (n, 2) (m) or a vessel parameter object with ``.hull``. Every collision
+    test asks for a clearance of hull half-width + ``margin`` (m) from land; see ``planner.roadmap`` for the
+    fallbacks. ``max_edge`` (m) densifies the free-space boundary before triangulating (default: no
+    refinement, as in the thesis). ``k_connect``: how many nearest reachable medial-axis nodes each pose is
+    joined to. A failure to find a path is reported (``no_path`` and ``reason``), not raised.
+    """
+    eta0 = _pose(start_pose, "start_pose")
+    etad = _pose(dock_pose, "dock_pose")
+    if not (margin >= 0 and math.isfinite(margin)):
+        raise PlannerConfigError(f"margin must be a finite length >= 0 m, got {margin!r}")
+    half_width = hull_half_width(hull)
+    full = half_width + float(margin)
+    free = free_space_polygon(harbor, obstacles)
+    tris = triangulate(free, max_edge)
+    axis = medial_axis(tris)
+    common = dict(triangles=tuple(t for t in tris), nodes=axis.nodes, edges=axis.edges, full_inflation=full)
+    res = route(free, axis, eta0[:2], etad[:2], full, k_connect=k_connect, fractions=inflation_fractions,
+                hull_aware=hull_aware) if not free.is_empty else "the obstacles cover the whole harbor"
+    if not isinstance(res, Route):
+        empty = np.zeros((0, 2))
+        return RoadmapPlan(**common, path=empty, waypoints=empty, path_cost=math.inf, inflation=0.0,
+                           connect_inflation=(0.0, 0.0), hull_aware=False, no_path=True, reason=res)
+    return RoadmapPlan(**common, path=res.path, waypoints=res.waypoints, path_cost=res.cost,
+                       inflation=res.inflation, connect_inflation=res.connect_inflation, hull_aware=res.hull_aware,
+                       no_path=False, warnings=res.warnings)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Straight-line initial guess
+# --------------------------------------------------------------------------------------------------------------
+
+_START_BLEND = 0.4
+"""Share of the first segment over which the heading turns from the start heading to the segment's course."""
+_END_BLEND = 0.4
+"""Share of the last segment over which the heading turns from its course to the dock heading."""
+_CORNER_BLEND = 0.25
+"""Share of the shorter adjacent segment, each side of a waypoint, over which the heading turns at a corner."""
+
+
+def initial_guess(
+    waypoints,
+    start_pose,
+    dock_pose,
+    horizon_s: float,
+    intervals: int,
+    speed: float | None = None,
+    *,
+    travel_fraction: float = 0.8,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Straight-line initial guess through the reduced waypoints (thesis 3.2.4, Fig. 10c), at constant speed.
+
+    The polyline start -> waypoints -> dock (start and dock positions are added unless they already are the
+    first / last waypoint) is travelled at one constant speed V and the vessel then holds the dock pose at rest:
+    with ``speed`` None, V = path length / (``travel_fraction`` * ``horizon_s``), so the last
+    1 - ``travel_fraction`` of the horizon is spent stopped at the dock (the thesis spreads the guess uniformly
+    over the whole horizon; the hold makes the guess arrive and stop, as the docking objective wants). With
+    ``speed`` (m/s) given, the travel time is length / speed and the rest of the horizon is the hold.
+
+    Heading: along each segment's course; it turns from the start heading to the first course over the first
+    40 % of the first segment, at each corner over 25 % of the shorter adjacent segment on either side, and
+    from the last course to the dock heading over the last 40 % of the last segment. Every turn is the
+    shortest one, so the heading is continuous (unwrapped) and starts at exactly ``start_pose[2]``; it ends at
+    the dock heading modulo 2 pi (wrap the OCP's heading target to ``eta[-1, 2]``). Start and dock at one
+    position: the heading turns in place over the travel time.
+
+    Returns t (N+1,) in s on a uniform grid, eta (N+1, 3) and nu (N+1, 3) with nu = [u, v, r] the body-frame
+    velocity of that motion (R(psi)^T times the NED velocity, r = dpsi/dt; one-sided at corners, zero when
+    holding). nu[0] is the cruise velocity, not the vessel's measured one: the OCP pins the initial state.
+    """
+    eta0 = _pose(start_pose, "start_pose")
+    etad = _pose(dock_pose, "dock_pose")
+    if not (horizon_s > 0 and math.isfinite(horizon_s)):
+        raise PlannerConfigError(f"horizon_s must be a positive number of seconds, got {horizon_s!r}")
+    if int(intervals) != intervals or intervals < 1:
+        raise PlannerConfigError(f"intervals must be an integer >= 1, got {intervals!r}")
+    if not (0 < travel_fraction <= 1):
+        raise PlannerConfigError(f"travel_fraction must lie in (0, 1], got {travel_fraction!r}")
+    n_int = int(intervals)
+    w = np.asarray(waypoints, dtype=float).reshape(-1, 2) if np.size(waypoints) else np.zeros((0, 2))
+    if not np.all(np.isfinite(w)):
+        raise PlannerConfigError("waypoints must be finite (k, 2) positions in metres")
+    pts = np.vstack([eta0[:2], w, etad[:2]])
+    scale = max(1.0, float(np.max(np.abs(pts))))
+    keep = np.ones(len(pts), bool)
+    keep[1:] = np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-9 * scale
+    pts = pts[keep]
+    if len(pts) >= 2 and np.linalg.norm(pts[-1] - etad[:2]) > 0:
+        pts[-1] = etad[:2]
+    seg = np.diff(pts, axis=0)
+    lens = np.linalg.norm(seg, axis=1)
+    length = float(lens.sum())
+
+    if speed is None:
+        t_travel = travel_fraction * horizon_s
+        v = length / t_travel
+    else:
+        if not (speed > 0 and math.isfinite(speed)):
+            raise PlannerConfigError(f"speed must be a positive number of m/s, got {speed!r}")
+        v = float(speed)
+        t_travel = length / v if length > 0 else travel_fraction * horizon_s
+        if t_travel > horizon_s * (1 + 1e-12):
+            raise PlannerConfigError(f"speed {v:.3g} m/s covers the {length:.1f} m path in {t_travel:.1f} s, longer "
+                                     f"than the {horizon_s:.1f} s horizon; use speed >= {length / horizon_s:.3g} m/s")
+    t = np.linspace(0.0, horizon_s, n_int + 1)
+    eta = np.zeros((n_int + 1, 3))
+    nu = np.zeros((n_int + 1, 3))
+
+    if len(seg) == 0:
+        psi_end = eta0[2] + _wrap(etad[2] - eta0[2])
+        frac = np.clip(t / t_travel, 0.0, 1.0)
+        eta[:, :2] = etad[:2]
+        eta[:, 2] = eta0[2] + frac * (psi_end - eta0[2])
+        nu[t < t_travel, 2] = (psi_end - eta0[2]) / t_travel
+        return t, eta, nu
+
+    course = np.arctan2(seg[:, 1], seg[:, 0])
+    chi = np.empty_like(course)
+    chi[0] = eta0[2] + _wrap(course[0] - eta0[2])
+    for k in range(1, len(course)):
+        chi[k] = chi[k - 1] + _wrap(course[k] - chi[k - 1])
+    psi_end = chi[-1] + _wrap(etad[2] - chi[-1])
+    cum = np.concatenate([[0.0], np.cumsum(lens)])
+    ks = [0.0, _START_BLEND * lens[0]]
+    kp = [eta0[2], chi[0]]
+    for k in range(1, len(lens)):
+        d = _CORNER_BLEND * min(lens[k - 1], lens[k])
+        ks += [cum[k] - d, cum[k] + d]
+        kp += [chi[k - 1], chi[k]]
+    ks += [length - _END_BLEND * lens[-1], length]
+    kp += [chi[-1], psi_end]
+    ks, kp = np.array(ks), np.array(kp)
+
+    s = np.minimum(v * t, length)
+    moving = v * t < length
+    i_seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(lens) - 1)
+    unit = seg / lens[:, None]
+    eta[:, :2] = pts[i_seg] + (s - cum[i_seg])[:, None] * unit[i_seg]
+    eta[:, 2] = np.interp(s, ks, kp)
+    eta[~moving, :2] = etad[:2]
+    eta[~moving, 2] = psi_end
+    i_knot = np.clip(np.searchsorted(ks, s, side="right") - 1, 0, len(ks) - 2)
+    dks = np.diff(ks)
+    slope = np.where(dks[i_knot] > 0, np.diff(kp)[i_knot] / np.where(dks[i_knot] > 0, dks[i_knot], 1.0), 0.0)
+    rel = chi[i_seg] - eta[:, 2]
+    nu[:, 0] = v * np.cos(rel)
+    nu[:, 1] = v * np.sin(rel)
+    nu[:, 2] = v * slope
+    nu[~moving] = 0.0
+    return t, eta, nu
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Elliptic obstacle constraints (eq. 3.2.20-3.2.21)
+# --------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """An ellipse in the local harbor frame: ((x'/a)^2 + (y'/b)^2 <= 1 inside, x', y' along its axes)."""
+
+    center: np.ndarray
+    """Centre (o_x, o_y), shape (2,), m."""
+    semi_axes: np.ndarray
+    """Semi-axes (a, b), shape (2,), m; a along ``angle``, a >= b."""
+    angle: float
+    """Direction of the first axis, rad from north (x) towards east (y); 0 gives the thesis's axis-aligned case."""
+
+    def level(self, points) -> np.ndarray:
+        """(x'/a)^2 + (y'/b)^2 for points (k, 2) (m): < 1 inside, 1 on, > 1 outside; shape (k,)."""
+        p = np.atleast_2d(np.asarray(points, dtype=float)) - self.center
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        xl = c * p[:, 0] + s * p[:, 1]
+        yl = -s * p[:, 0] + c * p[:, 1]
+        return (xl / self.semi_axes[0]) ** 2 + (yl / self.semi_axes[1]) ** 2
+
+
+def ellipse_constraint_value(ellipse: Ellipse, points, eps: float = 1e-6) -> np.ndarray:
+    """Left side of eq. 3.2.21, -log(level + eps) + log(1 + eps), per point (k, 2): <= 0 on or outside the ellipse.
+
+    The thesis writes it for an axis-aligned ellipse; ``level`` uses the ellipse's own axes. eps > 0 keeps the
+    log finite at the centre.
+    """
+    if not (eps > 0 and math.isfinite(eps)):
+        raise PlannerConfigError(f"eps must be a small positive number, got {eps!r}")
+    return -np.log(ellipse.level(points) + eps) + math.log(1.0 + eps)
+
+
+_BUFFER_QUAD_SEGS = 8
+
+
+def _aligned_min_area_ellipse(pts: np.ndarray, semi0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-area axis-aligned ellipse holding ``pts`` (k, 2): (centre, semi-axes), by a log-barrier Newton method.
+
+    Convex form: the ellipse {x : ||P x + b|| <= 1} with P = diag(p1, p2) > 0 has centre -b / p and semi-axes
+    1 / p; minimise -log p1 - log p2 subject to g_i = (p1 x_i + b1)^2 + (p2 y_i + b2)^2 <= 1, jointly convex in
+    z = (p1, p2, b1, b2). Barrier path t = 1, 50, 2500, ... to a duality gap n / t < 1e-6 (log-area within 1e-6
+    of the least); Newton steps with backtracking, floored at the damped step that self-concordance makes safe.
+    ``semi0``: semi-axes of an axis-aligned ellipse centred at the origin that holds the points (start point).
+    """
+    scale = float(np.max(np.abs(pts)))
+    n = len(pts)
+    amat = np.zeros((n, 4))
+    bmat = np.zeros((n, 4))
+    amat[:, 0], amat[:, 2] = pts[:, 0] / scale, 1.0
+    bmat[:, 1], bmat[:, 3] = pts[:, 1] / scale, 1.0
+    z = np.array([scale / (1.2 * semi0[0]), scale / (1.2 * semi0[1]), 0.0, 0.0])
+
+    def merit(z: np.ndarray, t: float) -> float:
+        u, w = amat @ z, bmat @ z
+        slack = 1.0 - u * u - w * w
+        if z[0] <= 0 or z[1] <= 0 or slack.min() <= 0:
+            return math.inf
+        return -t * math.log(z[0] * z[1]) - float(np.log(slack).sum())
+
+    t = 1.0
+    while True:
+        for _ in range(60):
+            u, w = amat @ z, bmat @ z
+            inv = 1.0 / (1.0 - u * u - w * w)
+            gg = 2.0 * (u[:, None] * amat + w[:, None] * bmat)
+            grad = gg.T @ inv
+            grad[:2] -= t / z[:2]
+            hess = 2.0 * ((amat.T * inv) @ amat + (bmat.T * inv) @ bmat) + (gg.T * inv * inv) @ gg
+            hess[0, 0] += t / z[0] ** 2
+            hess[1, 1] += t / z[1] ** 2
+            step = -np.linalg.solve(hess, grad)
+            dec = float(-grad @ step)
+            if dec < 1e-10:
+                break
+            # largest step keeping every g_i < 1 and p > 0 (g_i is quadratic along the step)
+            du, dw = amat @ step, bmat @ step
+            qa = du * du + dw * dw
+            qb = 2.0 * (u * du + w * dw)
+            qc = u * u + w * w - 1.0
+            # qa a^2 + qb a + qc = 0 with qc < 0 has one positive root; qa = 0 leaves the linear case
+            disc = np.sqrt(qb * qb - 4 * qa * qc)
+            den = np.where(qa > 0, 0.5 * (-qb + disc), qb)
+            roots = np.where(den > 0, -qc / np.maximum(den, 1e-300), np.inf)
+            amax = min(float(roots.min()), *(-z[k] / step[k] for k in (0, 1) if step[k] < 0), math.inf)
+            lam = math.sqrt(dec)
+            a = min(1.0, 0.99 * amax)
+            if lam >= 0.25:
+                # backtrack, but never below the damped step 1 / (1 + lambda) that self-concordance guarantees
+                f0, floor = merit(z, t), 1.0 / (1.0 + lam)
+                while a > floor and merit(z + a * step, t) > f0 - 0.25 * a * dec:
+                    a *= 0.5
+                a = max(a, min(floor, 0.99 * amax))
+            z = z + a * step
+        if n / t < 1e-6:
+            break
+        t *= 50.0
+    p, b = z[:2], z[2:]
+    return -b / p * scale, scale / p
+
+
+def fit_ellipse(obstacle_polygon, hull_margin: float = 0.0) -> Ellipse:
+    """A small ellipse enclosing the obstacle (grown by ``hull_margin`` m), aligned with its minimum rotated rectangle.
+
+    The thesis fits axis-aligned ellipses; we align the axes with the obstacle's minimum rotated rectangle and
+    take, among ellipses with those axes, the one of least area that contains the obstacle (a small convex
+    programme, see ``_aligned_min_area_ellipse``). For a rectangle with half-sides (p, q) that is semi-axes
+    (sqrt 2 p, sqrt 2 q) through its corners, used in closed form; a square of side a gets the circumscribed
+    circle r = a / sqrt 2.
+
+    With ``hull_margin`` > 0 the ellipse encloses every point within that distance of the obstacle: it is fitted
+    to a round buffer whose radius is enlarged so the buffer's chords lie outside the true offset curve. The
+    result is finally scaled up, if rounding requires, so that every fitted vertex has level <= 1.
+    """
+    poly = as_polygon(obstacle_polygon, "obstacle")
+    if not (hull_margin >= 0 and math.isfinite(hull_margin)):
+        raise PlannerConfigError(f"hull_margin must be a finite length >= 0 m, got {hull_margin!r}")
+    rect = shapely.oriented_envelope(poly)
+    rc = np.asarray(rect.exterior.coords)[:4]
+    e0, e1 = rc[1] - rc[0], rc[2] - rc[1]
+    major = e0 if np.linalg.norm(e0) >= np.linalg.norm(e1) else e1
+    angle = _axis_angle(math.atan2(major[1], major[0]))
+    c, s = math.cos(angle), math.sin(angle)
+    axes = np.array([[c, -s], [s, c]])
+    half = 0.5 * np.array([max(np.linalg.norm(e0), np.linalg.norm(e1)), min(np.linalg.norm(e0), np.linalg.norm(e1))])
+    center0 = rc.mean(axis=0)
+
+    if hull_margin == 0.0 and abs(poly.area - rect.area) <= 1e-9 * rect.area:
+        ell = Ellipse(center0, math.sqrt(2.0) * half, angle)
+        pts = rc
+    else:
+        grown = poly
+        if hull_margin > 0:
+            radius = hull_margin / math.cos(math.pi / (4 * _BUFFER_QUAD_SEGS))
+            grown = poly.buffer(radius, quad_segs=_BUFFER_QUAD_SEGS)
+            half = half + radius
+        pts = np.asarray(grown.exterior.coords)[:-1]
+        ctr_local, semi = _aligned_min_area_ellipse((pts - center0) @ axes, math.sqrt(2.0) * half)
+        ell = Ellipse(center0 + axes @ ctr_local, semi, angle)
+        if semi[1] > semi[0]:
+            ell = Ellipse(ell.center, semi[::-1].copy(), _axis_angle(angle + math.pi / 2))
+    worst = float(np.max(ell.level(pts)))
+    if worst > 1.0:
+        ell = Ellipse(ell.center, ell.semi_axes * math.sqrt(worst) * (1 + 1e-12), ell.angle)
+    return ell
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Convex spatial set S_s (eq. 3.2.22-3.2.23)
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _half_plane(point: np.ndarray, normal: np.ndarray, size: float) -> Polygon:
+    """The half-plane {x : (x - point) . normal >= 0} clipped to a square of half-side ``size``."""
+    n = normal / np.linalg.norm(normal)
+    t = np.array([-n[1], n[0]])
+    return Polygon([point + size * t, point + size * t + 2 * size * n, point - size * t + 2 * size * n,
+                    point - size * t])
+
+
+def largest_convex_free_set(harbor, keep, *, max_cuts: int | None = None) -> Polygon:
+    """Method B's S_s (thesis 3.2.5): a large convex subset of the harbor, without land, holding ``keep``.
+
+    ``keep``: points (k, 2) (m) the set must contain, e.g. the start and dock positions (or hull vertices at those
+    poses). A convex harbor is returned as it is. Otherwise, starting from the harbor's convex hull, the land
+    still inside the set is cut away one half-plane at a time: take the land point q nearest to conv(keep) and
+    cut with the candidate line through q that leaves the largest area while keeping conv(keep) on the water
+    side. The candidates are the line perpendicular to q's nearest-point direction (always valid: it separates
+    q from conv(keep) by convexity) and the supporting lines of the harbor edges at q (the edge q lies on, or
+    both edges when q is a reflex vertex). Each cut passes through a point of the harbor boundary, so the set
+    touches land without covering it. This greedy set is maximal for its cuts, not the maximum-area convex
+    subset (an O(n^7)-type problem).
+
+    The obstacles are not land: method B keeps clear of them with ellipses (eq. 3.2.21).
+
+    Raises PlannerConfigError for bad input and PlanInfeasible when no convex subset of the harbor holds all of
+    ``keep`` (land between the points: method B's single S_s cannot serve that scenario; use method A).
+    """
+    h = as_polygon(harbor, "harbor")
+    pts = np.asarray(keep, dtype=float).reshape(-1, 2) if np.size(keep) else np.zeros((0, 2))
+    if not np.all(np.isfinite(pts)):
+        raise PlannerConfigError("keep: expected finite (k, 2) positions in metres")
+    outside = [i for i, p in enumerate(pts) if not h.covers(shapely.Point(p))]
+    if outside:
+        raise PlannerConfigError(f"keep: point(s) {outside} lie outside the harbor polygon")
+    hull = h.convex_hull
+    if hull.area - h.area <= 1e-9 * h.area:
+        return h
+    if len(pts) == 0:
+        raise PlannerConfigError("keep: a non-convex harbor needs the points S_s must contain (start and dock)")
+    kh = MultiPoint(pts).convex_hull
+    scale = math.hypot(h.bounds[2] - h.bounds[0], h.bounds[3] - h.bounds[1])
+    tol = 1e-9 * scale
+    if not h.buffer(tol).covers(kh):
+        raise PlanInfeasible("no convex part of the harbor holds both poses: land lies between the start and the "
+                             "dock, so method B's single convex spatial set cannot serve; use method A")
+    hv = np.asarray(h.exterior.coords)[:-1]
+    nv = len(hv)
+    cuts = max_cuts if max_cuts is not None else 4 * nv + 16
+    c_set: Polygon = hull
+    h_grown = h.buffer(tol, join_style="mitre")
+    for _ in range(cuts):
+        land = c_set.difference(h_grown)
+        if land.is_empty or land.area <= 1e-12 * h.area:
+            break
+        q_pt, k_pt = nearest_points(land, kh)
+        q = np.asarray(q_pt.coords[0])
+        k = np.asarray(k_pt.coords[0])
+        d = k - q
+        if np.linalg.norm(d) <= tol:
+            raise PlanInfeasible("a point to keep lies on the harbor boundary next to land that must be cut away; "
+                                 "move the start or dock pose off the boundary")
+        normals = [d]
+        dv = np.linalg.norm(hv - q, axis=1)
+        iv = int(np.argmin(dv))
+        if dv[iv] <= 1e3 * tol:
+            edge_ids = [(iv - 1) % nv, iv]
+        else:
+            a, b = hv, np.roll(hv, -1, axis=0)
+            ab = b - a
+            tpar = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
+            edge_ids = [int(np.argmin(np.linalg.norm(a + tpar[:, None] * ab - q, axis=1)))]
+        for e in edge_ids:
+            ed = hv[(e + 1) % nv] - hv[e]
+            normals.append(np.array([-ed[1], ed[0]]))
+        best: Polygon | None = None
+        for n in normals:
+            n = n / np.linalg.norm(n)
+            side = (pts - q) @ n
+            if np.all(side < -tol):
+                n, side = -n, -side
+            if not np.all(side > tol):
+                continue
+            cand = c_set.intersection(_half_plane(q + tol * n, n, 4 * scale))
+            if cand.geom_type == "Polygon" and (best is None or cand.area > best.area):
+                best = cand
+        if best is None:
+            raise PlanInfeasible("no cut separates the land from the poses to keep; use method A")
+        c_set = shapely.orient_polygons(best.convex_hull)
+    else:
+        if not h_grown.covers(c_set):
+            raise PlanInfeasible(f"S_s still holds land after {cuts} cuts; use method A")
+    if not h.buffer(10 * tol).covers(c_set):
+        raise PlanInfeasible("internal check failed: the convex set S_s leaves the harbor")
+    return c_set

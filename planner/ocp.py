@@ -1,0 +1,1050 @@
+"""The docking optimal control problem (Odven 2022, eq. 3.2.26-3.2.34), built once and re-solved.
+
+``DockingOCP(model, settings)`` transcribes
+
+    min  integral of l(x, u, s) dt                                     (3.2.26a)
+    s.t. x_dot = f(x, u), x(t0) = x0                                   (3.2.26b, g)
+         x_min <= x <= x_max, u_min <= u <= u_max                      (3.2.26c-d)
+         A (R1(psi) v_i + p) <= b + s,  s >= 0   for every hull vertex (3.2.23/3.2.25, 3.2.26e-f)
+         -log(q_e(v_i) + eps) + log(1 + eps) <= s_e  for every vertex, ellipse  (3.2.21/3.2.34f)
+
+by direct collocation (section 2.4.3): N intervals of length h = T/N, a Lagrange polynomial of degree d on
+Legendre (or Radau) points per interval, piecewise-constant controls, the running cost by the collocation
+quadrature. The pieces are pluggable: the dynamics model (``planner.models``), the objective
+(``PseudoHuberObjective`` eq. 3.2.27-3.2.29, ``QuadraticRankObjective`` eq. 3.2.30-3.2.32), the spatial
+constraints (``HalfSpaceConstraint``, ``EllipseConstraint``) and the initial guess (``line_guess``,
+``hold_guess``, ``initial_guess_from_path``, ``shift``).
+
+Everything that changes between replans is a parameter of one compiled NLP: the initial state (through the
+variable bounds), the goal pose, the weights, the polygon (padded to ``max_halfspaces`` rows, padding rows
+0 p <= 1) and the ellipses (padded to ``max_ellipses``, padding inactive). Half-space rows are normalised to
+unit normals, so the slack is in metres.
+
+Where the spatial constraints hold: at the interval boundaries t_1..t_N (t_0 is fixed by x0, so a constraint
+there could only make a replan from a slightly-outside state infeasible), and, if
+``OCPSettings.spatial_at_collocation`` is set, also at the collocation points. Boundaries only is the default:
+it is cheaper by a factor d + 1 in spatial rows and, measured, keeps the collocation polynomial inside the
+polygon to well under a centimetre (see ``bench_ocp.py``); switch collocation points on for tight harbors.
+
+Variable order per stage k is [x_k, u_k, x_k1..x_kd, s_k] with the continuity constraint
+x_{k+1} - p_k(t_{k+1}) = 0 first, so fatrop's structure detection sees an OCP. States and controls are scaled by
+the model's ``x_scale``/``u_scale`` inside the NLP; every public array is in physical units.
+"""
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
+from types import MappingProxyType
+from typing import Any, Protocol
+
+import casadi as ca
+import numpy as np
+
+from planner.errors import PlannerConfigError
+from planner.models import MilliAmpereModel, NorthernClipperModel, PlanningModel
+
+__all__ = [
+    "OCPSettings",
+    "PseudoHuberWeights",
+    "QuadraticWeights",
+    "PseudoHuberObjective",
+    "QuadraticRankObjective",
+    "Objective",
+    "HalfSpaceConstraint",
+    "EllipseConstraint",
+    "Ellipse",
+    "InitialGuess",
+    "OCPResult",
+    "DockingOCP",
+    "default_objective",
+    "pseudo_huber",
+    "heading_penalty",
+    "rank_penalty",
+    "polygon_halfspaces",
+    "wrap_to_pi",
+    "line_guess",
+    "hold_guess",
+    "initial_guess_from_path",
+    "shift",
+    "hold_plan",
+]
+
+SOLVERS = ("ipopt", "fatrop")
+SCHEMES = ("legendre", "radau")
+
+
+def wrap_to_pi(angle):
+    """Angle(s) wrapped to [-pi, pi) (rad)."""
+    return (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Objective pieces
+# --------------------------------------------------------------------------------------------------------------
+
+
+def pseudo_huber(dx, dy, delta):
+    """Pseudo-Huber position cost (eq. 3.2.27): delta^2 (sqrt(1 + (dx^2 + dy^2)/delta^2) - 1), in m^2.
+
+    Quadratic (~(dx^2 + dy^2)/2) near the goal, linear (~delta |d|) far from it. SX or numbers.
+    """
+    return delta**2 * (ca.sqrt(1 + (dx**2 + dy**2) / delta**2) - 1)
+
+
+def heading_penalty(dpsi, dx, dy, delta):
+    """Heading cost (eq. 3.2.28): (1 - cos(dpsi))/2 * exp(-(dx^2 + dy^2)/(2 delta^2)); wrap-safe, in [0, 1]."""
+    return (1 - ca.cos(dpsi)) / 2 * ca.exp(-(dx**2 + dy**2) / (2 * delta**2))
+
+
+def rank_penalty(T, W_diag, rho, eps):
+    """Rank-deficiency penalty (eq. 3.2.31): rho / (eps + det(T W^-1 T^T)); W = diag(W_diag)."""
+    w_inv = ca.diag(1 / ca.vertcat(*[W_diag[i] for i in range(T.shape[1])]))
+    return rho / (eps + ca.det(ca.mtimes([T, w_inv, T.T])))
+
+
+def _positive_tuple(name: str, value, n: int, allow_zero: bool = True) -> tuple[float, ...]:
+    v = tuple(float(a) for a in np.ravel(np.asarray(value, dtype=float)))
+    bad = any((a < 0 if allow_zero else a <= 0) or not math.isfinite(a) for a in v)
+    if len(v) != n or bad:
+        raise PlannerConfigError(f"{name} must be {n} finite {'non-negative' if allow_zero else 'positive'} "
+                                 f"numbers (the diagonal), got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class PseudoHuberWeights:
+    """Weights of the milliAmpere objective l_MAM (eq. 3.2.29, Table A.0.3)."""
+
+    delta: float = 10.0
+    """Pseudo-Huber transition distance delta (m)."""
+    heading: float = 20.0
+    """Weight of the heading penalty c_psi (m^2)."""
+    Q: tuple[float, float, float] = (0.0, 200.0, 100.0)
+    """Diagonal of Q on nu = [u, v, r] (m^2 per (m/s)^2, per (rad/s)^2)."""
+    R: tuple[float, float, float, float] = (1e-2, 1e-2, 1e-2, 1e-2)
+    """Diagonal of R on u = [fx1, fy1, fx2, fy2] (m^2/N^2)."""
+    slack: float = 1e3
+    """Linear slack weight k_s (m^2 per m of violation, per second)."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "Q", _positive_tuple("PseudoHuberWeights.Q", self.Q, 3))
+        object.__setattr__(self, "R", _positive_tuple("PseudoHuberWeights.R", self.R, 4))
+        _positive_tuple("PseudoHuberWeights.delta", self.delta, 1, allow_zero=False)
+        _positive_tuple("PseudoHuberWeights.heading/slack", (self.heading, self.slack), 2)
+
+    def vector(self) -> np.ndarray:
+        return np.array([self.delta, self.heading, *self.Q, *self.R, self.slack])
+
+
+@dataclass(frozen=True)
+class QuadraticWeights:
+    """Weights of the Northern Clipper objective l_NC (eq. 3.2.30-3.2.32, Table A.0.3)."""
+
+    Q_eta: tuple[float, float, float] = (10.0, 10.0, 1000.0)
+    """Diagonal of Q_eta on eta - eta_d (per m^2, m^2, rad^2)."""
+    Q_nu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """Diagonal of Q_nu on nu."""
+    R_f: tuple[float, float, float] = (1e-7, 1e-7, 1e-7)
+    """Diagonal of R_f on the thruster forces f (per N^2)."""
+    slack: float = 1e3
+    """Linear slack weight k_c (per m of violation, per second)."""
+    rho: float = 1.0
+    """Manoeuvrability constant rho of the rank penalty (3.2.31)."""
+    eps: float = 1e-3
+    """Regularisation epsilon of the rank penalty (3.2.31)."""
+    W: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Diagonal thrust weight matrix W of the rank penalty (3.2.31)."""
+
+    def __post_init__(self):
+        for name, n in (("Q_eta", 3), ("Q_nu", 3), ("R_f", 3)):
+            object.__setattr__(self, name, _positive_tuple(f"QuadraticWeights.{name}", getattr(self, name), n))
+        object.__setattr__(self, "W", _positive_tuple("QuadraticWeights.W", self.W, 3, allow_zero=False))
+        _positive_tuple("QuadraticWeights.slack/rho", (self.slack, self.rho), 2)
+        _positive_tuple("QuadraticWeights.eps", self.eps, 1, allow_zero=False)
+
+    def vector(self) -> np.ndarray:
+        return np.array([*self.Q_eta, *self.Q_nu, *self.R_f, self.slack, self.rho, self.eps, *self.W])
+
+
+class Objective(Protocol):
+    """A running cost l(x, u) plus a linear slack weight; weights enter as NLP parameters."""
+
+    weights: Any
+    n_weights: int
+
+    def pack(self, weights: Any | None) -> np.ndarray:
+        """The numeric weight vector (``weights`` overrides the objective's own)."""
+
+    def stage_cost(self, model: PlanningModel, x: ca.SX, u: ca.SX, goal: ca.SX, w: ca.SX) -> ca.SX:
+        """l(x, u) without the slack term, on physical x (nx,), u (nu,), goal (3,), weights w (n_weights,)."""
+
+    def slack_weight(self, w: ca.SX) -> ca.SX:
+        """k_s, the cost per metre of slack per second."""
+
+
+class _WeightedObjective:
+    weights_type: type = object
+
+    def __init__(self, weights=None):
+        self.weights = weights if weights is not None else self.weights_type()
+        if not isinstance(self.weights, self.weights_type):
+            raise PlannerConfigError(f"{type(self).__name__} takes {self.weights_type.__name__}, "
+                                     f"got {type(self.weights).__name__}")
+        self.n_weights = len(self.weights.vector())
+
+    def pack(self, weights=None) -> np.ndarray:
+        w = self.weights if weights is None else weights
+        if not isinstance(w, self.weights_type):
+            raise PlannerConfigError(f"weights for {type(self).__name__} must be {self.weights_type.__name__}, "
+                                     f"got {type(w).__name__}")
+        return w.vector()
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.weights!r})"
+
+
+class PseudoHuberObjective(_WeightedObjective):
+    """milliAmpere objective (eq. 3.2.29): c_xy + k_psi c_psi + nu^T Q nu + u^T R u (+ k_s s).
+
+    c_xy is the pseudo-Huber cost (3.2.27) and c_psi the heading penalty (3.2.28), which is wrap-safe.
+    """
+
+    weights_type = PseudoHuberWeights
+
+    def stage_cost(self, model, x, u, goal, w):
+        delta, k_psi, q, r = w[0], w[1], w[2:5], w[5:9]
+        dx, dy = x[0] - goal[0], x[1] - goal[1]
+        nu = x[3:6]
+        f = model.forces(u)
+        return (pseudo_huber(dx, dy, delta) + k_psi * heading_penalty(x[2] - goal[2], dx, dy, delta)
+                + ca.dot(q * nu, nu) + ca.dot(r * f, f))
+
+    def slack_weight(self, w):
+        return w[9]
+
+
+class QuadraticRankObjective(_WeightedObjective):
+    """Northern Clipper objective (eq. 3.2.32): ||eta - eta_d||^2_Q_eta + ||nu||^2_Q_nu + ||f||^2_R_f
+    + rho / (eps + det(T(alpha) W^-1 T(alpha)^T)) (+ k_c s).
+
+    The heading error psi - psi_d is not wrap-safe by itself: ``DockingOCP.solve`` passes the goal heading
+    unwrapped to within pi of the initial heading, so the error is the short way round at t0.
+    """
+
+    weights_type = QuadraticWeights
+
+    def stage_cost(self, model, x, u, goal, w):
+        q_eta, q_nu, r_f = w[0:3], w[3:6], w[6:9]
+        rho, eps, w_diag = w[10], w[11], w[12:15]
+        e = x[0:3] - goal
+        nu = x[3:6]
+        f = model.forces(u)
+        return (ca.dot(q_eta * e, e) + ca.dot(q_nu * nu, nu) + ca.dot(r_f * f, f)
+                + rank_penalty(model.thrust_matrix(x), w_diag, rho, eps))
+
+    def slack_weight(self, w):
+        return w[9]
+
+
+def default_objective(model: PlanningModel) -> Objective:
+    """The thesis objective for ``model``: pseudo-Huber for milliAmpere, quadratic + rank for the Clipper."""
+    if isinstance(model, MilliAmpereModel):
+        return PseudoHuberObjective()
+    if isinstance(model, NorthernClipperModel):
+        return QuadraticRankObjective()
+    raise PlannerConfigError(f"no default objective for {type(model).__name__}: pass objective=... to "
+                             "DockingOCP")
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Spatial constraints
+# --------------------------------------------------------------------------------------------------------------
+
+
+def polygon_halfspaces(polygon, *, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """Half-spaces (A, b), A (s, 2) with unit rows, of a convex polygon: A p <= b inside (eq. 3.2.22).
+
+    ``polygon`` is (A, b), a shapely Polygon, or a vertex list (n, 2) in either orientation (metres, local NED
+    x-y). Raises PlannerConfigError for a non-convex polygon, holes, or zero rows.
+    """
+    if isinstance(polygon, tuple) and len(polygon) == 2 and np.ndim(polygon[1]) == 1:
+        A = np.asarray(polygon[0], dtype=float)
+        b = np.asarray(polygon[1], dtype=float).ravel()
+        if A.ndim != 2 or A.shape[1] != 2 or A.shape[0] != b.shape[0]:
+            raise PlannerConfigError(f"polygon (A, b) must have A (s, 2) and b (s,), got {A.shape} and {b.shape}")
+        norm = np.linalg.norm(A, axis=1)
+        if np.any(norm < tol):
+            raise PlannerConfigError(f"polygon (A, b) has zero rows {np.flatnonzero(norm < tol).tolist()}; "
+                                     "drop them")
+        return A / norm[:, None], b / norm
+    if hasattr(polygon, "exterior"):
+        if len(polygon.interiors):
+            raise PlannerConfigError("polygon has holes; the OCP needs a convex region (method A decomposes "
+                                     "the harbor, method B models obstacles as ellipses)")
+        verts = np.asarray(polygon.exterior.coords, dtype=float)[:-1]
+    else:
+        verts = np.asarray(polygon, dtype=float)
+    if verts.ndim != 2 or verts.shape[1] != 2 or len(verts) < 3:
+        raise PlannerConfigError(f"polygon vertices must be an (n >= 3, 2) array, got shape {verts.shape}")
+    if np.allclose(verts[0], verts[-1]):
+        verts = verts[:-1]
+    area2 = np.sum(verts[:, 0] * np.roll(verts[:, 1], -1) - np.roll(verts[:, 0], -1) * verts[:, 1])
+    if abs(area2) < tol:
+        raise PlannerConfigError("polygon has zero area")
+    if area2 < 0:
+        verts = verts[::-1]
+    edges = np.roll(verts, -1, axis=0) - verts
+    lengths = np.linalg.norm(edges, axis=1)
+    keep = lengths > tol
+    verts, edges, lengths = verts[keep], edges[keep], lengths[keep]
+    nxt, nxt_len = np.roll(edges, -1, axis=0), np.roll(lengths, -1)
+    turn = (edges[:, 0] * nxt[:, 1] - edges[:, 1] * nxt[:, 0]) / (lengths * nxt_len)  # sin of the turn angle
+    if np.any(turn < -1e-9):
+        bad = (int(np.flatnonzero(turn < -1e-9)[0]) + 1) % len(verts)
+        raise PlannerConfigError(f"polygon is not convex (at vertex {bad} of the counter-clockwise vertex "
+                                 "list); the OCP needs a convex region: use method A (convex decomposition) or "
+                                 "the largest convex subset")
+    # An edge collinear with the one before it repeats that row; drop it so it does not use a slot.
+    dup = np.roll(np.abs(turn) <= 1e-9, 1)
+    normals = np.column_stack([edges[:, 1], -edges[:, 0]]) / lengths[:, None]
+    A, pts = normals[~dup], verts[~dup]
+    return A, np.einsum("ij,ij->i", A, pts)
+
+
+@dataclass(frozen=True)
+class Ellipse:
+    """An elliptic obstacle (eq. 3.2.20-3.2.21): centre (m), semi-axes x_a, y_a (m), rotation (rad, from the
+    NED x axis to the ellipse's x_a axis)."""
+
+    x: float
+    y: float
+    a: float
+    b: float
+    angle: float = 0.0
+
+    def __post_init__(self):
+        if not (self.a > 0 and self.b > 0):
+            raise PlannerConfigError(f"Ellipse semi-axes must be positive, got a={self.a}, b={self.b}")
+
+
+class HalfSpaceConstraint:
+    """Hull vertices inside a convex polygon (eq. 3.2.23/3.2.25): A (R1(psi) v_i + p) - b - s <= 0.
+
+    Parameters: ``max_rows`` unit-normal rows [a_x, a_y, b]; unused rows are 0 p <= 1. Keyword in
+    ``DockingOCP.solve``: ``polygon``. ``None`` means no polygon (all rows padding).
+    """
+
+    key = "polygon"
+
+    def __init__(self, max_rows: int = 16):
+        if int(max_rows) < 1:
+            raise PlannerConfigError(f"HalfSpaceConstraint.max_rows must be >= 1, got {max_rows}")
+        self.max_rows = int(max_rows)
+        self.n_params = 3 * self.max_rows
+
+    def pack(self, polygon) -> np.ndarray:
+        A = np.zeros((self.max_rows, 2))
+        b = np.ones(self.max_rows)
+        if polygon is not None:
+            Ap, bp = polygon_halfspaces(polygon)
+            if len(bp) > self.max_rows:
+                raise PlannerConfigError(f"polygon has {len(bp)} half-spaces but the OCP was built for "
+                                         f"{self.max_rows}; build it with OCPSettings(max_halfspaces="
+                                         f"{len(bp)}) or simplify the polygon")
+            A[: len(bp)], b[: len(bp)] = Ap, bp
+        return np.concatenate([A[:, 0], A[:, 1], b])
+
+    def expr(self, points: ca.SX, p: ca.SX, s: ca.SX) -> ca.SX:
+        """Rows (<= 0) for world points (2, n_vertices)."""
+        m = self.max_rows
+        A = ca.horzcat(p[0:m], p[m : 2 * m])
+        b = p[2 * m : 3 * m]
+        g = ca.mtimes(A, points) - ca.repmat(b, 1, points.shape[1]) - s
+        return ca.vec(g)
+
+    def __repr__(self) -> str:
+        return f"HalfSpaceConstraint(max_rows={self.max_rows})"
+
+
+class EllipseConstraint:
+    """Hull vertices outside elliptic obstacles (eq. 3.2.21/3.2.34f), optionally rotated:
+    active_e (-log(((d_x)/x_a)^2 + ((d_y)/y_a)^2 + eps) + log(1 + eps)) - s <= 0, d = R(-angle)(v_i - o_e).
+
+    Parameters per ellipse: [o_x, o_y, x_a, y_a, angle, active]; unused slots have active = 0.
+    Keyword in ``DockingOCP.solve``: ``ellipses`` (a sequence of ``Ellipse`` or (x, y, a, b[, angle])).
+    """
+
+    key = "ellipses"
+
+    def __init__(self, max_count: int = 4, eps: float = 1e-3):
+        if int(max_count) < 1:
+            raise PlannerConfigError(f"EllipseConstraint.max_count must be >= 1, got {max_count}")
+        if not eps > 0:
+            raise PlannerConfigError(f"EllipseConstraint.eps must be > 0, got {eps}")
+        self.max_count = int(max_count)
+        self.eps = float(eps)
+        self.n_params = 6 * self.max_count
+
+    def pack(self, ellipses) -> np.ndarray:
+        out = np.tile([0.0, 0.0, 1.0, 1.0, 0.0, 0.0], (self.max_count, 1))
+        items = [] if ellipses is None else list(ellipses)
+        if len(items) > self.max_count:
+            raise PlannerConfigError(f"{len(items)} ellipses but the OCP was built for {self.max_count}; build "
+                                     f"it with OCPSettings(max_ellipses={len(items)})")
+        for i, e in enumerate(items):
+            if not isinstance(e, Ellipse):
+                try:
+                    e = Ellipse(*[float(v) for v in e])
+                except TypeError as exc:
+                    raise PlannerConfigError(f"ellipse {i} must be an Ellipse or (x, y, a, b[, angle]), "
+                                             f"got {e!r}") from exc
+            out[i] = [e.x, e.y, e.a, e.b, e.angle, 1.0]
+        return out.T.ravel()
+
+    def expr(self, points: ca.SX, p: ca.SX, s: ca.SX) -> ca.SX:
+        n = self.max_count
+        ox, oy, xa, ya, ang, act = (p[i * n : (i + 1) * n] for i in range(6))
+        rows = []
+        for e in range(n):
+            c, sn = ca.cos(ang[e]), ca.sin(ang[e])
+            for i in range(points.shape[1]):
+                dx, dy = points[0, i] - ox[e], points[1, i] - oy[e]
+                ex, ey = (c * dx + sn * dy) / xa[e], (-sn * dx + c * dy) / ya[e]
+                rows.append(act[e] * (-ca.log(ex**2 + ey**2 + self.eps) + math.log(1 + self.eps)) - s)
+        return ca.vertcat(*rows)
+
+    def __repr__(self) -> str:
+        return f"EllipseConstraint(max_count={self.max_count}, eps={self.eps})"
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Settings and results
+# --------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class OCPSettings:
+    """How the OCP is transcribed and solved. Changing any field needs a new ``DockingOCP``, except
+    ``slack``, ``slack_max``, which act through variable bounds at solve time."""
+
+    horizon_s: float = 120.0
+    """Horizon T (s)."""
+    intervals: int = 60
+    """Number of collocation intervals N (h = T/N)."""
+    degree: int = 3
+    """Collocation polynomial degree d."""
+    scheme: str = "legendre"
+    """Collocation points: 'legendre' or 'radau'."""
+    max_halfspaces: int = 16
+    """Rows of the polygon parameter; a polygon with more edges raises PlannerConfigError."""
+    max_ellipses: int = 0
+    """Ellipse slots (0: no ellipse constraint in the NLP; method B sets this)."""
+    ellipse_eps: float = 1e-3
+    """epsilon of eq. 3.2.21."""
+    spatial_at_collocation: bool = False
+    """Also enforce the spatial constraints at the collocation points (d times more rows)."""
+    slack: bool = True
+    """Soft spatial constraints (slack >= 0, penalised linearly). False makes them hard (slack fixed at 0)."""
+    slack_max: float = math.inf
+    """Upper bound on each slack (m)."""
+    solver: str = "ipopt"
+    """'ipopt' (MUMPS, AMD ordering) or 'fatrop'."""
+    max_iter: int = 300
+    """Iteration limit."""
+    max_cpu_time_s: float = 10.0
+    """IPOPT CPU-time limit (s); fatrop has none and stops at ``max_iter``."""
+    tol: float = 1e-6
+    """Convergence tolerance (IPOPT ``tol``, fatrop ``tol``)."""
+    mu_strategy: str = "adaptive"
+    """IPOPT barrier strategy: 'adaptive' or 'monotone'."""
+    solver_options: Mapping[str, Any] = field(default_factory=dict)
+    """Extra options for nlpsol, e.g. {'ipopt.print_level': 5}; they override the defaults."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "solver_options", MappingProxyType(dict(self.solver_options)))
+        if not (self.horizon_s > 0 and math.isfinite(self.horizon_s)):
+            raise PlannerConfigError(f"OCPSettings.horizon_s must be a positive number of seconds, "
+                                     f"got {self.horizon_s}")
+        for name, lo in (("intervals", 1), ("degree", 1), ("max_halfspaces", 1), ("max_ellipses", 0),
+                         ("max_iter", 1)):
+            v = getattr(self, name)
+            if int(v) != v or v < lo:
+                raise PlannerConfigError(f"OCPSettings.{name} must be an integer >= {lo}, got {v!r}")
+        if self.scheme not in SCHEMES:
+            raise PlannerConfigError(f"OCPSettings.scheme must be one of {SCHEMES}, got {self.scheme!r}")
+        if self.solver not in SOLVERS:
+            raise PlannerConfigError(f"OCPSettings.solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.mu_strategy not in ("adaptive", "monotone"):
+            raise PlannerConfigError(f"OCPSettings.mu_strategy must be 'adaptive' or 'monotone', "
+                                     f"got {self.mu_strategy!r}")
+        if not self.slack_max >= 0:
+            raise PlannerConfigError(f"OCPSettings.slack_max must be >= 0 (m), got {self.slack_max}")
+        if not (self.tol > 0 and self.max_cpu_time_s > 0 and self.ellipse_eps > 0):
+            raise PlannerConfigError("OCPSettings.tol, max_cpu_time_s and ellipse_eps must be > 0")
+
+
+@dataclass(frozen=True)
+class InitialGuess:
+    """A primal guess on the OCP grid: t (N+1,) s, x (N+1, nx), u (N, nu), optionally the collocation
+    states xc (N, d, nx); without xc the OCP interpolates x linearly at the collocation times."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    xc: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class OCPResult:
+    """A solved (or failed) plan. Times are absolute (s); arrays in physical units.
+
+    On failure (``success=False``) the arrays hold the solver's last iterate, which is not a safe plan.
+    """
+
+    success: bool
+    """The solver reported convergence (``stats()['success']``)."""
+    status: str
+    """Solver return status (IPOPT's return_status, e.g. 'Solve_Succeeded', 'Infeasible_Problem_Detected'),
+    or 'hold' for ``hold_plan``."""
+    t: np.ndarray
+    """Interval boundary times t0 + k h, shape (N+1,)."""
+    x: np.ndarray
+    """States at the boundaries, shape (N+1, nx)."""
+    u: np.ndarray
+    """Piecewise-constant controls, shape (N, nu)."""
+    tau: np.ndarray
+    """Body forces [X, Y, N] on each interval (N, N, N m), shape (N, 3) (clipper: T(alpha(t_k)) f_k)."""
+    commands: np.ndarray
+    """Plant commands (``command_names``) on each interval, shape (N, ncmd)."""
+    command_names: tuple[str, ...]
+    slack_max: float
+    """Largest slack (m): how far the plan violates a spatial constraint at the constrained points."""
+    objective: float
+    solve_time_s: float
+    """Wall time of the solver call (s)."""
+    iterations: int
+    linear_solver: str
+    solver: str
+    goal: np.ndarray = field(repr=False)
+    """The goal pose passed to the solver (heading unwrapped near x0's), shape (3,)."""
+    xc: np.ndarray | None = field(default=None, repr=False)
+    """Collocation states, shape (N, d, nx)."""
+    tau_root: np.ndarray | None = field(default=None, repr=False)
+    """Collocation points in [0, 1], with 0 first, shape (d+1,)."""
+    w: np.ndarray | None = field(default=None, repr=False)
+    """Raw NLP primal vector (scaled), for an exact warm start of the same DockingOCP."""
+
+    @property
+    def eta(self) -> np.ndarray:
+        return self.x[:, 0:3]
+
+    @property
+    def nu(self) -> np.ndarray:
+        return self.x[:, 3:6]
+
+    def sample(self, times) -> np.ndarray:
+        """States at ``times`` (s) from the collocation polynomials (eq. 2.4.2), shape (len(times), nx).
+
+        Times outside [t_0, t_N] are clamped. Without collocation data the boundary states are interpolated.
+        """
+        ts = np.atleast_1d(np.asarray(times, dtype=float))
+        ts = np.clip(ts, self.t[0], self.t[-1])
+        if self.xc is None or self.tau_root is None:
+            return np.column_stack([np.interp(ts, self.t, self.x[:, i]) for i in range(self.x.shape[1])])
+        n = len(self.t) - 1
+        h = (self.t[-1] - self.t[0]) / n
+        k = np.clip(np.floor((ts - self.t[0]) / h).astype(int), 0, n - 1)
+        tau = (ts - self.t[k]) / h
+        basis = _lagrange_basis(self.tau_root, tau)  # (len, d+1)
+        nodes = np.concatenate([self.x[:-1, None, :], self.xc], axis=1)  # (N, d+1, nx)
+        return np.einsum("ij,ijk->ik", basis, nodes[k])
+
+
+def _lagrange_basis(roots: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    out = np.ones((len(tau), len(roots)))
+    for j, rj in enumerate(roots):
+        for r, rr in enumerate(roots):
+            if r != j:
+                out[:, j] *= (tau - rr) / (rj - rr)
+    return out
+
+
+def _collocation_coefficients(d: int, scheme: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """tau_root (d+1,), C (d+1, d+1) derivative, D (d+1,) continuity, B (d+1,) quadrature coefficients."""
+    tau_root = np.append(0.0, ca.collocation_points(d, scheme))
+    C = np.zeros((d + 1, d + 1))
+    D = np.zeros(d + 1)
+    B = np.zeros(d + 1)
+    for j in range(d + 1):
+        p = np.poly1d([1.0])
+        for r in range(d + 1):
+            if r != j:
+                p *= np.poly1d([1.0, -tau_root[r]]) / (tau_root[j] - tau_root[r])
+        D[j] = p(1.0)
+        dp = np.polyder(p)
+        C[j] = [dp(tau_root[r]) for r in range(d + 1)]
+        B[j] = np.polyint(p)(1.0)
+    return tau_root, C, D, B
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Initial guesses
+# --------------------------------------------------------------------------------------------------------------
+
+
+def _check_x0(model: PlanningModel, x0) -> np.ndarray:
+    x = np.asarray(x0, dtype=float).ravel()
+    if x.shape != (model.nx,) or not np.all(np.isfinite(x)):
+        raise PlannerConfigError(f"x0 must be the full {model.name} state {model.state_names} ({model.nx} finite "
+                                 f"numbers), got {x0!r}")
+    return x
+
+
+def _check_pose(goal) -> np.ndarray:
+    g = np.asarray(goal, dtype=float).ravel()
+    if g.shape != (3,) or not np.all(np.isfinite(g)):
+        raise PlannerConfigError(f"goal must be a pose (x, y, psi) in m, m, rad, got {goal!r}")
+    return g
+
+
+def _pose_trajectory_guess(model, x0, times, pos, psi, speed_body) -> InitialGuess:
+    """States along a pose trajectory: eta from pos/psi, nu from the world velocity rotated to the body."""
+    n = len(times) - 1
+    x = np.tile(model.hold_state(x0), (n + 1, 1))
+    x[:, 0:2], x[:, 2] = pos, psi
+    x[:, 3:6] = speed_body
+    x[0] = x0
+    return InitialGuess(t=np.asarray(times, float), x=x, u=np.zeros((n, model.nu)))
+
+
+def hold_guess(model: PlanningModel, x0, goal, halfspaces, times) -> InitialGuess:
+    """Stay at the pose of x0 at rest with zero control (dynamically feasible at rest)."""
+    x0 = _check_x0(model, x0)
+    n = len(times) - 1
+    x = np.tile(model.hold_state(x0), (n + 1, 1))
+    x[0] = x0
+    return InitialGuess(t=np.asarray(times, float), x=x, u=np.zeros((n, model.nu)))
+
+
+def line_guess(model: PlanningModel, x0, goal, halfspaces, times) -> InitialGuess:
+    """Straight line from x0 to the goal at constant speed over the horizon, the heading turning linearly to
+    the goal heading (unwrapped the short way). The line is clipped where it leaves the convex polygon
+    ``halfspaces`` = (A, b) (it never does when both ends are inside). Controls zero."""
+    x0, goal = _check_x0(model, x0), _check_pose(goal)
+    p0, p1 = x0[0:2], goal[0:2].copy()
+    if halfspaces is not None:
+        A, b = halfspaces
+        dvec = p1 - p0
+        num, den = b - A @ p0, A @ dvec
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lim = np.where(den > 1e-12, num / den, np.inf)
+        s_max = float(np.clip(np.min(lim, initial=1.0), 0.0, 1.0))
+        p1 = p0 + s_max * dvec
+    ts = np.asarray(times, float)
+    T = ts[-1] - ts[0]
+    s = (ts - ts[0]) / T
+    pos = p0 + s[:, None] * (p1 - p0)
+    psi1 = x0[2] + float(wrap_to_pi(goal[2] - x0[2]))
+    psi = x0[2] + s * (psi1 - x0[2])
+    vw = (p1 - p0) / T
+    c, sn = np.cos(psi), np.sin(psi)
+    body = np.column_stack([c * vw[0] + sn * vw[1], -sn * vw[0] + c * vw[1], np.full_like(psi, (psi1 - x0[2]) / T)])
+    return _pose_trajectory_guess(model, x0, ts, pos, psi, body)
+
+
+def initial_guess_from_path(model: PlanningModel, waypoints, horizon_s: float, intervals: int, *,
+                            x0=None, speed: float | None = None, t0: float = 0.0) -> InitialGuess:
+    """Method B's straight-line guess (section 3.2.4): the waypoint path at constant speed over the horizon.
+
+    ``waypoints`` (m, 2) in metres, first = start position, last = dock position. The vessel moves at the
+    constant speed ``speed`` (m/s; default: path length / horizon, "uniformly distributed over the horizon")
+    and holds at the last waypoint if it gets there early. Heading along each segment (unwrapped,
+    continuous), surge = speed, sway and yaw rate zero; ``x0`` (full state) fixes node 0 and the non-pose
+    states (e.g. the Clipper's azimuth angles), default at rest.
+    """
+    wp = np.asarray(waypoints, dtype=float)
+    if wp.ndim != 2 or wp.shape[1] != 2 or len(wp) < 2:
+        raise PlannerConfigError(f"waypoints must be an (m >= 2, 2) array, got shape {wp.shape}")
+    if int(intervals) != intervals or intervals < 1 or not horizon_s > 0:
+        raise PlannerConfigError("initial_guess_from_path needs intervals >= 1 and horizon_s > 0")
+    seg = np.diff(wp, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    keep = seg_len > 1e-9
+    wp = np.vstack([wp[0], wp[1:][keep]])
+    seg, seg_len = seg[keep], seg_len[keep]
+    if x0 is None:
+        psi_start = math.atan2(seg[0, 1], seg[0, 0]) if len(seg) else 0.0
+        x0 = np.zeros(model.nx)
+        x0[0:3] = [wp[0, 0], wp[0, 1], psi_start]
+        x0 = np.clip(x0, model.x_lb, model.x_ub)
+    x0 = _check_x0(model, x0)
+    times = t0 + np.linspace(0.0, horizon_s, int(intervals) + 1)
+    if len(seg) == 0:
+        return hold_guess(model, x0, x0[0:3], None, times)
+    total = float(np.sum(seg_len))
+    v = total / horizon_s if speed is None else float(speed)
+    if not v > 0:
+        raise PlannerConfigError(f"speed must be > 0 m/s, got {speed}")
+    seg_psi = np.unwrap(np.concatenate([[x0[2]], np.arctan2(seg[:, 1], seg[:, 0])]))[1:]
+    cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+    dist = np.minimum(v * (times - t0), total)
+    j = np.clip(np.searchsorted(cum, dist, side="right") - 1, 0, len(seg) - 1)
+    pos = wp[j] + ((dist - cum[j]) / seg_len[j])[:, None] * seg[j]
+    psi = seg_psi[j]
+    moving = v * (times - t0) < total - 1e-9
+    body = np.zeros((len(times), 3))
+    body[:, 0] = np.where(moving, v, 0.0)
+    return _pose_trajectory_guess(model, x0, times, pos, psi, body)
+
+
+def shift(result: OCPResult, dt: float) -> InitialGuess:
+    """Move a plan forward by ``dt`` seconds to warm-start the next replan (same grid).
+
+    Inside the old horizon the states come from the collocation polynomials and the controls from the old
+    piecewise-constant controls; beyond it the last pose is held at rest (velocities zero, actuator states
+    kept) with zero control.
+    """
+    if not dt >= 0:
+        raise PlannerConfigError(f"shift needs dt >= 0 s, got {dt}")
+    n = len(result.t) - 1
+    h = (result.t[-1] - result.t[0]) / n
+    t_end = result.t[-1]
+    times = result.t + dt
+    hold = result.x[-1].copy()
+    hold[3:6] = 0.0
+
+    def states(ts):
+        xs = result.sample(ts)
+        xs[ts > t_end + 1e-9] = hold
+        return xs
+
+    x = states(times)
+    k_old = np.floor((times[:-1] - result.t[0]) / h + 1e-9).astype(int)
+    u = np.where((k_old < n)[:, None], result.u[np.clip(k_old, 0, n - 1)], 0.0)
+    xc = None
+    if result.tau_root is not None:
+        tc = times[:-1, None] + h * result.tau_root[None, 1:]
+        xc = states(tc.ravel()).reshape(n, len(result.tau_root) - 1, -1)
+    return InitialGuess(t=times, x=x, u=u, xc=xc)
+
+
+def hold_plan(x0, horizon: float, N: int, model: PlanningModel | None = None, *, t0: float = 0.0,
+              status: str = "hold") -> OCPResult:
+    """A stop-and-hold plan: zero speed at the pose of x0 over [t0, t0 + horizon], zero thrust.
+
+    Use it when no feasible plan exists (the DP controller then brakes and holds the pose). Without ``model``
+    the vessel is inferred from len(x0): 6 milliAmpere, 8 Northern Clipper (azimuth angles held).
+    """
+    x0 = np.asarray(x0, dtype=float).ravel()
+    if model is not None:
+        names, nu = model.command_names, model.nu
+    elif x0.shape == (6,):
+        names, nu = ("fx1", "fy1", "fx2", "fy2"), 4
+    elif x0.shape == (8,):
+        names, nu = ("f1", "f2", "f3", "alpha1", "alpha2"), 5
+    else:
+        raise PlannerConfigError(f"hold_plan cannot tell the vessel from a state of length {x0.size}; pass "
+                                 "model=...")
+    if int(N) != N or N < 1 or not horizon > 0:
+        raise PlannerConfigError(f"hold_plan needs N >= 1 and horizon > 0, got N={N}, horizon={horizon}")
+    x = np.tile(x0, (int(N) + 1, 1))
+    x[:, 3:6] = 0.0
+    u = np.zeros((int(N), nu))
+    cmd = np.zeros((int(N), len(names)))
+    if len(names) == 5:
+        cmd[:, 3:5] = x0[6:8]
+    return OCPResult(success=True, status=status, t=t0 + np.linspace(0.0, horizon, int(N) + 1), x=x, u=u,
+                     tau=np.zeros((int(N), 3)), commands=cmd, command_names=tuple(names), slack_max=0.0,
+                     objective=0.0, solve_time_s=0.0, iterations=0, linear_solver="none", solver="hold",
+                     goal=x0[0:3].copy())
+
+
+# --------------------------------------------------------------------------------------------------------------
+# The builder
+# --------------------------------------------------------------------------------------------------------------
+
+GuessFn = Callable[[PlanningModel, np.ndarray, np.ndarray, Any, np.ndarray], InitialGuess]
+
+
+class DockingOCP:
+    """The docking OCP for one model, built (and compiled) once, solved many times.
+
+    ``model``: a ``planner.models.PlanningModel``; ``settings``: ``OCPSettings``; ``objective``: default
+    ``default_objective(model)``; ``spatial``: constraint pieces, default a ``HalfSpaceConstraint``
+    (``max_halfspaces`` rows) plus an ``EllipseConstraint`` if ``max_ellipses > 0``; ``guess``: the initial
+    guess when ``solve`` gets no ``warm_start`` (default ``line_guess``).
+    """
+
+    def __init__(self, model: PlanningModel, settings: OCPSettings | None = None, *,
+                 objective: Objective | None = None, spatial: Sequence[Any] | None = None,
+                 guess: GuessFn | None = None):
+        if not isinstance(model, PlanningModel):
+            raise PlannerConfigError(f"model must be a planner.models.PlanningModel, got {type(model).__name__}")
+        self.model = model
+        self.settings = settings if settings is not None else OCPSettings()
+        self.objective = objective if objective is not None else default_objective(model)
+        if spatial is None:
+            spatial = [HalfSpaceConstraint(self.settings.max_halfspaces)]
+            if self.settings.max_ellipses > 0:
+                spatial.append(EllipseConstraint(self.settings.max_ellipses, self.settings.ellipse_eps))
+        self.spatial = tuple(spatial)
+        keys = [c.key for c in self.spatial]
+        if len(set(keys)) != len(keys):
+            raise PlannerConfigError(f"spatial constraint keys must be unique, got {keys}")
+        self.guess = guess if guess is not None else line_guess
+        t0 = time.perf_counter()
+        self._build()
+        self.build_time_s = time.perf_counter() - t0
+
+    # ----------------------------------------------------------------------------------------------------------
+    def _build(self) -> None:
+        m, st = self.model, self.settings
+        nx, nu, N, d = m.nx, m.nu, st.intervals, st.degree
+        self.h = st.horizon_s / N
+        self.tau_root, C, D, B = _collocation_coefficients(d, st.scheme)
+        xs, us = ca.DM(m.x_scale), ca.DM(m.u_scale)
+        ns = len(self.spatial)
+
+        goal = ca.SX.sym("goal", 3)
+        wts = ca.SX.sym("w", self.objective.n_weights)
+        sp_params = [ca.SX.sym(f"p_{c.key}", c.n_params) for c in self.spatial]
+        p = ca.vertcat(goal, wts, *sp_params)
+        self._p_sizes = (3, self.objective.n_weights, *[c.n_params for c in self.spatial])
+
+        hull = ca.DM(m.hull.T)
+
+        def vertices(x):
+            R = ca.vertcat(ca.horzcat(ca.cos(x[2]), -ca.sin(x[2])), ca.horzcat(ca.sin(x[2]), ca.cos(x[2])))
+            return ca.mtimes(R, hull) + ca.repmat(x[0:2], 1, hull.shape[1])
+
+        def spatial_rows(x, s):
+            pts = vertices(x)
+            return [c.expr(pts, sp_params[i], s[i]) for i, c in enumerate(self.spatial)]
+
+        w, lbw, ubw, kind = [], [], [], []
+        g, lbg, ubg, eq = [], [], [], []
+        J = 0
+        k_s = self.objective.slack_weight(wts)
+        offset = 0
+
+        def add_var(sym, lb, ub, tag):
+            nonlocal offset
+            w.append(sym)
+            lbw.append(np.asarray(lb, float))
+            ubw.append(np.asarray(ub, float))
+            kind.append(tag)
+            idx = np.arange(offset, offset + sym.shape[0])
+            offset += sym.shape[0]
+            return idx
+
+        def add_con(expr, lb, ub):
+            n = expr.shape[0]
+            if n == 0:
+                return
+            g.append(expr)
+            lbg.append(np.broadcast_to(np.asarray(lb, float), (n,)))
+            ubg.append(np.broadcast_to(np.asarray(ub, float), (n,)))
+            eq.extend(bool(a == b) for a, b in zip(lbg[-1], ubg[-1]))
+
+        x_lb_s, x_ub_s = m.x_lb / m.x_scale, m.x_ub / m.x_scale
+        u_lb_s, u_ub_s = m.u_lb / m.u_scale, m.u_ub / m.u_scale
+        ix, iu, ixc, islack = [], [], [], []
+        Xk = ca.SX.sym("x_0", nx)
+        ix.append(add_var(Xk, x_lb_s, x_ub_s, "x"))
+        for k in range(N):
+            Uk = ca.SX.sym(f"u_{k}", nu)
+            iu.append(add_var(Uk, u_lb_s, u_ub_s, "u"))
+            Xc = [ca.SX.sym(f"xc_{k}_{j}", nx) for j in range(1, d + 1)]
+            ixc.append(np.stack([add_var(xc, x_lb_s, x_ub_s, "xc") for xc in Xc]))
+            Sk = None
+            if k > 0 or st.spatial_at_collocation:
+                Sk = ca.SX.sym(f"s_{k}", ns)
+                islack.append(add_var(Sk, np.zeros(ns), np.full(ns, np.inf), "s"))
+            Xn = ca.SX.sym(f"x_{k + 1}", nx)
+            nodes = [Xk, *Xc]
+            # Continuity (2.4.4d) first: fatrop needs x_{k+1} - F(x_k, u_k) with unit coefficient.
+            x_end = sum(D[r] * nodes[r] for r in range(d + 1))
+            add_con(Xn - x_end, 0.0, 0.0)
+            u_phys = Uk * us
+            for j in range(1, d + 1):
+                xj = nodes[j] * xs
+                xp = sum(C[r, j] * nodes[r] for r in range(d + 1))
+                add_con(xp - self.h * m.ode(xj, u_phys) / xs, 0.0, 0.0)  # collocation equations (2.4.2)
+                J += B[j] * self.h * self.objective.stage_cost(m, xj, u_phys, goal, wts)
+            gu, gu_lb, gu_ub = m.control_constraints(u_phys)
+            add_con(gu, gu_lb, gu_ub)
+            if Sk is not None:
+                pts = ([Xk * xs] if k > 0 else []) + ([nd * xs for nd in Xc] if st.spatial_at_collocation else [])
+                for xpt in pts:
+                    for row in spatial_rows(xpt, [Sk[i] for i in range(ns)]):
+                        add_con(row, -np.inf, 0.0)
+                J += self.h * k_s * ca.sum1(Sk)
+            Xk = Xn
+            ix.append(add_var(Xn, x_lb_s, x_ub_s, "x"))
+        SN = ca.SX.sym(f"s_{N}", ns)
+        islack.append(add_var(SN, np.zeros(ns), np.full(ns, np.inf), "s"))
+        for row in spatial_rows(Xk * xs, [SN[i] for i in range(ns)]):
+            add_con(row, -np.inf, 0.0)
+        J += self.h * k_s * ca.sum1(SN)
+
+        self._ix, self._iu = np.stack(ix), np.stack(iu)
+        self._ixc = np.stack(ixc)  # (N, d, nx)
+        self._islack = np.concatenate(islack) if islack else np.zeros(0, int)
+        self._lbw, self._ubw = np.concatenate(lbw), np.concatenate(ubw)
+        self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.n_variables, self.n_constraints = offset, len(self._lbg)
+        self.n_parameters = p.shape[0]
+
+        nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
+        self._solver, self.linear_solver = self._make_solver(nlp, eq)
+
+    def _make_solver(self, nlp, eq):
+        st = self.settings
+        if st.solver == "ipopt":
+            opts = {
+                "print_time": False,
+                "error_on_fail": False,
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.linear_solver": "mumps",
+                "ipopt.mumps_pivot_order": 0,  # AMD: ~2x faster per iteration than the automatic choice (FACTS)
+                "ipopt.max_iter": int(st.max_iter),
+                "ipopt.max_cpu_time": float(st.max_cpu_time_s),
+                "ipopt.tol": float(st.tol),
+                "ipopt.mu_strategy": st.mu_strategy,
+            }
+            opts.update(st.solver_options)
+            return ca.nlpsol("docking_ocp", "ipopt", nlp, opts), str(opts["ipopt.linear_solver"])
+        opts = {
+            "print_time": False,
+            "error_on_fail": False,
+            "structure_detection": "auto",
+            "equality": eq,
+            "fatrop": {"print_level": 0, "max_iter": int(st.max_iter), "tol": float(st.tol)},
+        }
+        extra = dict(st.solver_options)
+        if "fatrop" in extra:
+            opts["fatrop"] = {**opts["fatrop"], **extra.pop("fatrop")}
+        opts.update(extra)
+        return ca.nlpsol("docking_ocp", "fatrop", nlp, opts), "fatrop (structured Riccati)"
+
+    # ----------------------------------------------------------------------------------------------------------
+    @property
+    def times(self) -> np.ndarray:
+        """Boundary times relative to the plan start, shape (N+1,) (s)."""
+        return np.linspace(0.0, self.settings.horizon_s, self.settings.intervals + 1)
+
+    def parameters(self, goal, weights=None, **spatial) -> np.ndarray:
+        """The NLP parameter vector for a goal pose, weights and spatial data (keyword per constraint key)."""
+        unknown = set(spatial) - {c.key for c in self.spatial}
+        if unknown:
+            raise PlannerConfigError(f"unknown spatial data {sorted(unknown)}; this OCP takes "
+                                     f"{[c.key for c in self.spatial]} (set OCPSettings.max_ellipses > 0 for "
+                                     "ellipses)")
+        parts = [_check_pose(goal), self.objective.pack(weights)]
+        parts += [c.pack(spatial.get(c.key)) for c in self.spatial]
+        return np.concatenate(parts)
+
+    def _guess_vector(self, guess: InitialGuess | OCPResult, x0) -> np.ndarray:
+        m, N, d = self.model, self.settings.intervals, self.settings.degree
+        if isinstance(guess, OCPResult) and guess.w is not None and guess.w.shape == (self.n_variables,) \
+                and guess.x.shape == (N + 1, m.nx):
+            return guess.w.copy()
+        gx, gu = np.asarray(guess.x, float), np.asarray(guess.u, float)
+        if gx.shape != (N + 1, m.nx) or gu.shape != (N, m.nu):
+            raise PlannerConfigError(f"initial guess must have x ({N + 1}, {m.nx}) and u ({N}, {m.nu}) for this "
+                                     f"OCP (N={N}), got x {gx.shape} and u {gu.shape}; build it on the same grid")
+        xc = getattr(guess, "xc", None)
+        if xc is None or np.shape(xc) != (N, d, m.nx):
+            frac = self.tau_root[1:]
+            xc = gx[:-1, None, :] + frac[None, :, None] * (gx[1:, None, :] - gx[:-1, None, :])
+        w0 = np.zeros(self.n_variables)
+        w0[self._ix] = gx / m.x_scale
+        w0[self._iu] = gu / m.u_scale
+        w0[self._ixc] = np.asarray(xc, float) / m.x_scale
+        w0[self._ix[0]] = np.asarray(x0) / m.x_scale
+        return w0
+
+    def solve(self, x0, goal, polygon=None, ellipses=None, warm_start: OCPResult | InitialGuess | None = None,
+              *, weights=None, t0: float = 0.0) -> OCPResult:
+        """Plan from state ``x0`` (nx,) at time ``t0`` (s) towards ``goal`` = (x, y, psi) (m, m, rad).
+
+        ``polygon``: the convex region the hull must stay in, as (A, b), a shapely Polygon or a vertex list;
+        ``ellipses``: obstacles (``Ellipse`` or (x, y, a, b[, angle])), needs ``max_ellipses > 0``;
+        ``warm_start``: a previous ``OCPResult`` of this OCP (exact primal restart), an ``InitialGuess``
+        (e.g. ``shift(prev, dt)`` or ``initial_guess_from_path(...)``), or None for ``self.guess``;
+        ``weights``: override the objective's weights for this solve.
+
+        Never raises for an infeasible or unconverged problem: check ``result.success``/``result.status``.
+        Raises PlannerConfigError for wrong shapes or data that do not fit the built problem.
+        """
+        m, st = self.model, self.settings
+        x0 = _check_x0(m, x0)
+        goal = _check_pose(goal).copy()
+        goal[2] = x0[2] + float(wrap_to_pi(goal[2] - x0[2]))
+        spatial = {}
+        if polygon is not None:
+            spatial["polygon"] = polygon
+        if ellipses is not None and len(ellipses):
+            spatial["ellipses"] = ellipses
+        p = self.parameters(goal, weights, **spatial)
+        lbw, ubw = self._lbw.copy(), self._ubw.copy()
+        lbw[self._ix[0]] = ubw[self._ix[0]] = x0 / m.x_scale
+        ubw[self._islack] = st.slack_max if st.slack else 0.0
+        if warm_start is None:
+            hs = None
+            if "polygon" in spatial:
+                hs = polygon_halfspaces(polygon)
+            warm_start = self.guess(m, x0, goal, hs, self.times)
+        w0 = np.clip(self._guess_vector(warm_start, x0), lbw, ubw)
+
+        t_start = time.perf_counter()
+        try:
+            sol = self._solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=self._lbg, ubg=self._ubg)
+            stats = self._solver.stats()
+            wopt = np.array(sol["x"]).ravel()
+            f = float(sol["f"])
+            success, status = bool(stats.get("success", False)), str(stats.get("return_status", "unknown"))
+        except RuntimeError as exc:  # an evaluation error inside the solver: report it like any failure
+            stats, wopt, f = {}, w0, math.nan
+            success, status = False, f"solver_exception: {exc}"
+        elapsed = time.perf_counter() - t_start
+        return self._result(wopt, f, success, status, stats, elapsed, goal, t0)
+
+    def _result(self, wopt, f, success, status, stats, elapsed, goal, t0) -> OCPResult:
+        m = self.model
+        x = wopt[self._ix] * m.x_scale
+        u = wopt[self._iu] * m.u_scale
+        xc = wopt[self._ixc] * m.x_scale
+        slack = wopt[self._islack]
+        return OCPResult(
+            success=success,
+            status=status,
+            t=t0 + self.times,
+            x=x,
+            u=u,
+            tau=m.tau(x[:-1], u),
+            commands=m.commands(x[:-1], u),
+            command_names=m.command_names,
+            slack_max=float(np.max(slack, initial=0.0)),
+            objective=f,
+            solve_time_s=elapsed,
+            iterations=int(stats.get("iter_count", -1)),
+            linear_solver=self.linear_solver,
+            solver=self.settings.solver,
+            goal=goal,
+            xc=xc,
+            tau_root=self.tau_root.copy(),
+            w=wopt,
+        )
+
+    def hold_plan(self, x0, *, t0: float = 0.0) -> OCPResult:
+        """``hold_plan`` on this OCP's horizon and grid."""
+        return hold_plan(x0, self.settings.horizon_s, self.settings.intervals, self.model, t0=t0)
+
+    def __repr__(self) -> str:
+        return (f"DockingOCP({self.model!r}, N={self.settings.intervals}, T={self.settings.horizon_s}, "
+                f"d={self.settings.degree}, solver={self.settings.solver!r}, vars={self.n_variables}, "
+                f"cons={self.n_constraints})")

@@ -1,0 +1,14 @@
+"""Session fixtures for integration tests: the plant FMUs, built once per test session."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from fmus.build import build_fmus
+
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory) -> dict[str, Path]:
+    """name -> path of MilliAmpere.fmu, NorthernClipper.fmu and MilliAmpereAlt.fmu, built into a session tmp dir."""
+    return build_fmus(tmp_path_factory.mktemp("fmus"), ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt"])

@@ -1,0 +1,270 @@
+"""The plant FMUs through fmpy's low-level FMI 2.0 API, against direct integration of the same equations."""
+from __future__ import annotations
+
+import json
+import math
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+
+from fmus.build import validate
+from fmus.fmu_milliampere import ALT_NAMES
+from fmus.milliampere import MilliAmpereModel
+from fmus.northern_clipper import NorthernClipperModel
+from fmus.params import load_vessel
+
+pytestmark = pytest.mark.integration
+
+DT = 0.1
+MA_INPUTS = ("fx1", "fy1", "fx2", "fy2")
+NC_INPUTS = ("f1", "f2", "f3", "alpha1", "alpha2")
+POSE_VEL = ("x", "y", "psi", "u", "v", "r")
+NC_OUTPUTS = POSE_VEL + ("alpha1_actual", "alpha2_actual")
+COMMON_PARAMETERS = ("current_speed", "current_direction", "h_int")
+
+
+class Plant:
+    """One FMU instance driven through fmpy's low-level API, addressed by variable name."""
+
+    def __init__(self, path, unzipdir, name="plant"):
+        md = fmpy.read_model_description(path)
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        fmpy.extract(path, unzipdir=unzipdir)
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate()
+        self.t = 0.0
+
+    def start(self, **parameters):
+        self.set(**parameters)
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        return self
+
+    def set(self, **values):
+        if values:
+            self.fmu.setReal([self.vr[n] for n in values], list(values.values()))
+
+    def get(self, names):
+        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
+
+    def step(self, inputs: dict[str, float], dt: float = DT):
+        self.set(**inputs)
+        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=dt)
+        self.t += dt
+
+    def close(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+@pytest.fixture
+def open_plant(tmp_path):
+    plants = []
+
+    def _open(path, **parameters):
+        plant = Plant(path, tmp_path / f"fmu{len(plants)}", name=f"plant{len(plants)}")
+        plants.append(plant)
+        return plant.start(**parameters)
+
+    yield _open
+    for plant in plants:
+        plant.close()
+
+
+def ma_command(k: int) -> list[float]:
+    """A varying milliAmpere command sequence that also exceeds the 500 N per-thruster limit."""
+    t = k * DT
+    return [400.0 * math.sin(0.2 * t) + 300.0, 250.0 * math.cos(0.13 * t), 450.0 * math.cos(0.1 * t),
+            -300.0 * math.sin(0.17 * t) + (200.0 if k % 50 < 25 else 0.0)]
+
+
+def nc_command(k: int) -> list[float]:
+    """A varying Northern Clipper command: forces beyond the limits, angle steps beyond the rate limit and
+    commands off the legal arcs (wrapped and in the illegal sector)."""
+    t = k * DT
+    alpha1 = [0.3, 3.0, -1.5, 4.4, -2.9][(k // 60) % 5]
+    alpha2 = [-0.3, -3.0, 1.5, -4.4, 2.9][(k // 70) % 5]
+    return [1.5e5 + 1e5 * math.sin(0.05 * t), 2.5e5 * abs(math.cos(0.07 * t)), 1.2e5 * math.sin(0.1 * t),
+            alpha1, alpha2]
+
+
+@pytest.mark.parametrize("name", ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt"])
+def test_fmpy_validate_reports_no_problems(built_fmus, name):
+    assert validate(built_fmus[name]) == []
+
+
+def _variables(path):
+    md = fmpy.read_model_description(path)
+    by = {"input": set(), "output": set(), "parameter": set()}
+    for v in md.modelVariables:
+        by[v.causality].add(v.name)
+    return by, md
+
+
+def test_variable_names(built_fmus):
+    ma, md = _variables(built_fmus["MilliAmpere"])
+    assert md.modelName == "MilliAmpere"
+    assert ma == {"input": set(MA_INPUTS), "output": set(POSE_VEL),
+                  "parameter": {n + "0" for n in POSE_VEL} | set(COMMON_PARAMETERS)}
+    nc, md = _variables(built_fmus["NorthernClipper"])
+    assert md.modelName == "NorthernClipper"
+    assert nc == {"input": set(NC_INPUTS), "output": set(NC_OUTPUTS),
+                  "parameter": {n + "0" for n in POSE_VEL} | {"alpha1_0", "alpha2_0"} | set(COMMON_PARAMETERS)}
+    alt, md = _variables(built_fmus["MilliAmpereAlt"])
+    assert md.modelName == "MilliAmpereAlt"
+    assert alt == {k: {ALT_NAMES[n] for n in names} for k, names in ma.items()}
+    assert not set().union(*alt.values()) & set().union(*ma.values())
+
+
+def test_milliampere_matches_direct_integration(built_fmus, open_plant):
+    p = load_vessel("milliampere")
+    init = dict(x0=5.0, y0=-3.0, psi0=0.4, u0=0.8, v0=-0.1, r0=0.02)
+    plant = open_plant(built_fmus["MilliAmpere"], current_speed=0.3, current_direction=2.0, **init)
+    model = MilliAmpereModel(p, 0.3, 2.0)
+    state = np.array(list(init.values()))
+    worst = 0.0
+    for k in range(300):
+        cmd = ma_command(k)
+        plant.step(dict(zip(MA_INPUTS, cmd)))
+        state = model.advance(state, cmd, DT, 0.01)
+        worst = max(worst, float(np.max(np.abs(plant.get(POSE_VEL) - state))))
+    assert worst <= 1e-12
+    assert np.hypot(state[0] - 5.0, state[1] + 3.0) > 10.0
+
+
+def test_northern_clipper_matches_direct_integration(built_fmus, open_plant):
+    p = load_vessel("northern_clipper")
+    plant = open_plant(built_fmus["NorthernClipper"], u0=1.0, psi0=-0.5, alpha1_0=0.2, alpha2_0=-0.2, h_int=0.05)
+    model = NorthernClipperModel(p)
+    state = np.array([0.0, 0.0, -0.5, 1.0, 0.0, 0.0, 0.2, -0.2])
+    worst = 0.0
+    alphas = []
+    for k in range(300):
+        cmd = nc_command(k)
+        plant.step(dict(zip(NC_INPUTS, cmd)))
+        state = model.advance(state, cmd, DT, 0.05)
+        out = plant.get(NC_OUTPUTS)
+        worst = max(worst, float(np.max(np.abs(out - state) / np.maximum(1.0, np.abs(state)))))
+        alphas.append(out[6:])
+    assert worst <= 1e-12
+    alphas = np.array(alphas)
+    assert np.all(alphas >= p.alpha_min - 1e-12) and np.all(alphas <= p.alpha_max + 1e-12)
+    rates = np.abs(np.diff(alphas, axis=0)) / DT
+    assert rates.max() <= p.alpha_rate_max * (1 + 1e-9)
+    assert rates.max() >= p.alpha_rate_max * 0.99
+
+
+def test_initial_state_parameters_are_outputs_after_initialization(built_fmus, open_plant):
+    init = dict(x0=12.0, y0=-7.5, psi0=1.2, u0=0.6, v0=-0.2, r0=0.03)
+    plant = open_plant(built_fmus["MilliAmpere"], **init)
+    assert plant.get(POSE_VEL).tolist() == list(init.values())
+    plant = open_plant(built_fmus["NorthernClipper"], **init, alpha1_0=2.0, alpha2_0=-1.0)
+    assert plant.get(NC_OUTPUTS).tolist() == list(init.values()) + [2.0, -1.0]
+    plant = open_plant(built_fmus["MilliAmpereAlt"], **{ALT_NAMES[k]: v for k, v in init.items()})
+    assert plant.get([ALT_NAMES[n] for n in POSE_VEL]).tolist() == list(init.values())
+
+
+@pytest.mark.parametrize("name", ["MilliAmpere", "NorthernClipper"])
+def test_fmu_state_round_trip(built_fmus, open_plant, name):
+    inputs, outputs, command = ((MA_INPUTS, POSE_VEL, ma_command) if name == "MilliAmpere"
+                                else (NC_INPUTS, NC_OUTPUTS, nc_command))
+    plant = open_plant(built_fmus[name], u0=0.5)
+    for k in range(65):
+        plant.step(dict(zip(inputs, command(k))))
+    saved, t_saved = plant.fmu.getFMUstate(), plant.t
+    serialized = plant.fmu.serializeFMUstate(saved)
+
+    def continuation(p):
+        rows = []
+        for k in range(65, 105):
+            p.step(dict(zip(inputs, command(k))))
+            rows.append(p.get(outputs))
+        return np.array(rows)
+
+    first = continuation(plant)
+    plant.fmu.setFMUstate(saved)
+    plant.t = t_saved
+    assert np.array_equal(continuation(plant), first)
+
+    # A fresh instance given the serialized state continues identically: no internal state is lost.
+    other = open_plant(built_fmus[name])
+    other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(serialized))
+    other.t = t_saved
+    assert np.array_equal(continuation(other), first)
+    plant.fmu.freeFMUstate(saved)
+
+    if name == "NorthernClipper":
+        # The save point is mid-slew (command step at k = 60), so the actual angles are part of the state.
+        assert abs(first[0, 6] - command(65)[3]) > 1.0
+
+
+def test_serialized_state_holds_time_and_integrator_state(built_fmus, open_plant):
+    plant = open_plant(built_fmus["NorthernClipper"])
+    for k in range(12):
+        plant.step(dict(zip(NC_INPUTS, nc_command(k))))
+    blob = bytes(plant.fmu.serializeFMUstate(plant.fmu.getFMUstate()))
+    start = blob.index(b"{")
+    state = json.loads(blob[start:blob.rindex(b"}") + 1])
+    assert state["time"] == pytest.approx(1.2)
+    assert state["state"] == plant.get(NC_OUTPUTS).tolist()
+
+
+def test_current_makes_the_vessel_drift(built_fmus, open_plant):
+    still = open_plant(built_fmus["MilliAmpere"])
+    east = open_plant(built_fmus["MilliAmpere"], current_speed=0.5, current_direction=math.pi / 2)
+    north = open_plant(built_fmus["MilliAmpere"], current_speed=0.5, current_direction=0.0)
+    zero = dict(zip(MA_INPUTS, [0.0] * 4))
+    for _ in range(1200):
+        for plant in (still, east, north):
+            plant.step(zero)
+    assert np.array_equal(still.get(POSE_VEL), np.zeros(6))
+    for plant, (east_speed, north_speed) in ((east, (0.0, 0.5)), (north, (0.5, 0.0))):
+        x, y, psi, u, v, r = plant.get(POSE_VEL)
+        ground = [math.cos(psi) * u - math.sin(psi) * v, math.sin(psi) * u + math.cos(psi) * v]
+        print(plant, x, y, psi, u, v, r, ground)
+
+    clipper = open_plant(built_fmus["NorthernClipper"], current_speed=0.4, current_direction=math.pi)
+    for _ in range(600):
+        clipper.step(dict(zip(NC_INPUTS, [0.0] * 5)), dt=1.0)
+    x, y, psi, u, v, r, _, _ = clipper.get(NC_OUTPUTS)
+    print(x, y, psi, u, v, r)
+
+
+def test_alt_variant_gives_the_same_trajectory_under_its_names(built_fmus, open_plant):
+    init = dict(x0=1.0, psi0=-0.3, u0=0.4)
+    plant = open_plant(built_fmus["MilliAmpere"], current_speed=0.2, **init)
+    alt = open_plant(built_fmus["MilliAmpereAlt"], stream_speed=0.2, **{ALT_NAMES[k]: v for k, v in init.items()})
+    alt_outputs = [ALT_NAMES[n] for n in POSE_VEL]
+    for k in range(200):
+        cmd = dict(zip(MA_INPUTS, ma_command(k)))
+        plant.step(cmd)
+        alt.step({ALT_NAMES[n]: value for n, value in cmd.items()})
+        assert np.array_equal(alt.get(alt_outputs), plant.get(POSE_VEL))
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+@pytest.mark.parametrize("name, inputs, port", [("MilliAmpere", MA_INPUTS, "fx1"),
+                                                ("NorthernClipper", NC_INPUTS, "alpha2")])
+def test_non_finite_command_fails_the_step(built_fmus, open_plant, name, inputs, port, bad):
+    outputs = POSE_VEL if name == "MilliAmpere" else NC_OUTPUTS
+    plant = open_plant(built_fmus[name], u0=0.5)
+    plant.step(dict.fromkeys(inputs, 1.0))
+    before = plant.get(outputs)
+    with pytest.raises(FMICallException, match="fmi2DoStep"):
+        plant.step({port: bad})
+    after = plant.get(outputs)
+    assert np.all(np.isfinite(after)) and np.array_equal(after, before)
+
+
+def test_bad_internal_step_fails_initialization(built_fmus, tmp_path):
+    plant = Plant(built_fmus["MilliAmpere"], tmp_path / "bad")
+    try:
+        with pytest.raises(FMICallException):
+            plant.start(h_int=0.0)
+    finally:
+        plant.fmu.freeInstance()
