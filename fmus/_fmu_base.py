@@ -4,8 +4,11 @@ A plant FMU holds dynamics only: inputs are the vessel's thruster commands (``pa
 plant state, parameters the initial state, the ocean current and the RK4 step. ``VesselSlave`` registers the
 variables, keeps ALL internal state (integrator state, inputs, parameters, time) in the FMU state for
 ``fmi2GetFMUstate``/``fmi2SetFMUstate`` and their serialization, and turns a non-finite input or state into a
-failed ``fmi2DoStep`` with a message, never a NaN output. A subclass names the vessel, its plant model and its
-state; ``NAMES`` renames any variable (canonical name -> FMU variable name) without touching the logic.
+failed ``fmi2DoStep`` with a message, never a NaN output: ``do_step`` logs the reason at error level and returns
+False, which pythonfmu reports as ``fmi2Discard`` (fmpy raises ``FMICallException``); the plant stays at the
+start of the refused step, so the instance can be restored from a saved FMU state. A subclass names the vessel,
+its plant model and its state; ``NAMES`` renames any variable (canonical name -> FMU variable name) without
+touching the logic.
 
 Imports: inside an FMU pythonfmu puts ``resources/`` first on ``sys.path`` and imports the wrapper script
 top-level, so sibling modules (``params``, ``_fmu_base``, the dynamics) are imported flat there; from the
@@ -29,7 +32,23 @@ try:
 except ImportError:  # flat inside the FMU
     import params as _params
 
-__all__ = ["VesselSlave"]
+__all__ = ["VesselSlave", "hold_module_globals"]
+
+_HELD_GLOBALS: list[dict] = []
+
+
+def hold_module_globals(namespace: dict) -> None:
+    """Work around a pythonfmu 0.7 refcount bug; call as ``hold_module_globals(globals())`` at the top level of
+    every FMU slave script.
+
+    At each instantiation the pythonfmu binary (``findClass``) re-executes the slave script with the module's
+    dict as globals and then ``Py_DECREF``s that *borrowed* dict. Functions leaked by its class search usually
+    keep the dict alive by accident, but a script whose classes define no functions (the generated
+    ``MilliAmpereAlt``) loses its globals after one instance and the next instantiation segfaults. The
+    re-execution runs this call too, so one reference is held per stolen one.
+    """
+    _HELD_GLOBALS.append(namespace)
+
 
 _COMMON_PARAMETERS = (
     ("current_speed", 0.0, "Ocean current speed Vc (m/s)"),
@@ -148,7 +167,7 @@ class VesselSlave(Fmi2Slave):
             state = self._model.advance(self._state, self._cmd, step_size, self._par["h_int"])
         except ValueError as exc:
             return self._fail(f"{self.modelName}: doStep at t = {current_time:g} s, step {step_size!r} s: {exc}")
-        if not np.isfinite(state).all():
+        if not all(map(math.isfinite, state.tolist())):
             return self._fail(f"{self.modelName}: the state became non-finite in the step from t = "
                               f"{current_time:g} s ({state.tolist()}); reduce {self._fmu_name('h_int')} or "
                               f"check the inputs")
@@ -157,6 +176,7 @@ class VesselSlave(Fmi2Slave):
         return True
 
     def _fail(self, message: str) -> bool:
+        # Returning False (fmi2Discard) instead of raising (fmi2Fatal) keeps the instance usable.
         self.log(message, Fmi2Status.error)
         return False
 

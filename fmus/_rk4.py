@@ -29,10 +29,11 @@ def substeps(t_span: float, h_int: float) -> tuple[int, float]:
 
 def finite_floats(values: Sequence[float], size: int, what: str) -> list[float]:
     """``values`` as a list of ``size`` Python floats; ValueError naming ``what`` if the size or a value is wrong."""
-    out = [float(c) for c in values]
+    # ndarray.tolist() is much faster than iterating over numpy scalars.
+    out = [float(c) for c in (values.tolist() if hasattr(values, "tolist") else values)]
     if len(out) != size:
         raise ValueError(f"{what} must have {size} components, got {len(out)}")
-    for i, c in enumerate(out):
-        if not math.isfinite(c):
-            raise ValueError(f"{what}[{i}] = {c!r} is not finite")
+    if not all(map(math.isfinite, out)):
+        i = next(i for i, c in enumerate(out) if not math.isfinite(c))
+        raise ValueError(f"{what}[{i}] = {out[i]!r} is not finite")
     return out

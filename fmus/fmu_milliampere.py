@@ -14,10 +14,12 @@ from __future__ import annotations
 
 try:
     from . import milliampere as _dynamics
-    from ._fmu_base import VesselSlave
+    from ._fmu_base import VesselSlave, hold_module_globals
 except ImportError:  # flat inside the FMU
     import milliampere as _dynamics
-    from _fmu_base import VesselSlave
+    from _fmu_base import VesselSlave, hold_module_globals
+
+hold_module_globals(globals())  # pythonfmu 0.7 refcount bug, see _fmu_base
 
 __all__ = ["ALT_NAMES", "MilliAmpere"]
 

@@ -14,10 +14,12 @@ import numpy as np
 
 try:
     from . import northern_clipper as _dynamics
-    from ._fmu_base import VesselSlave
+    from ._fmu_base import VesselSlave, hold_module_globals
 except ImportError:  # flat inside the FMU
     import northern_clipper as _dynamics
-    from _fmu_base import VesselSlave
+    from _fmu_base import VesselSlave, hold_module_globals
+
+hold_module_globals(globals())  # pythonfmu 0.7 refcount bug, see _fmu_base
 
 __all__ = ["NorthernClipper"]
 

@@ -19,6 +19,11 @@ usual manoeuvring-model approximation (Fossen 2011, ch. 10.3): it neglects the t
 nu_c_dot = [r v_c, -r u_c, 0] is the rotation of the current in the body frame, and does not split rigid-body
 and added-mass Coriolis. With the thrusters off and r = 0 the vessel drifts with the current (nu_r -> 0).
 
+Stability: at rest the model is stable (eigenvalues -0.026, -0.019, -0.012 1/s), but with C(nu) as above the
+sway-yaw motion is unstable above u ~ 0.15 m/s (Munk moment (m22 - m11) u v and m11 u r against the small linear
+damping; +0.10 1/s at 0.8 m/s, +0.34 1/s at 2.3 m/s): open loop, a surge run with a small yaw disturbance settles
+into a turn. Heading must be held by the controller.
+
 This module imports only numpy, math and its sibling ``_rk4``. It takes the vessel parameters as an argument (a
 ``fmus.params.MilliAmpereParams``, from ``load_vessel("milliampere")``) instead of importing ``params``,
 so it works both as ``fmus.milliampere`` and as the flat module ``milliampere`` inside the FMU, where pythonfmu
@@ -86,7 +91,7 @@ def _coriolis_terms(m11: float, m22: float, m23: float, u: float, v: float, r: f
 
 def _saturated_tau(f_max: float, x1: float, x2: float, f: Sequence[float]) -> tuple[float, float, float]:
     """tau = B sat(f) (3.2.10) with each thruster's force vector scaled to magnitude <= f_max."""
-    fx1, fy1, fx2, fy2 = (float(c) for c in f)
+    fx1, fy1, fx2, fy2 = f
     n1 = math.hypot(fx1, fy1)
     if n1 > f_max:
         fx1, fy1 = fx1 * (f_max / n1), fy1 * (f_max / n1)
@@ -108,7 +113,7 @@ def saturate_thrust(p: MilliAmpereParams, f: Sequence[float]) -> np.ndarray:
 def thrust(p: MilliAmpereParams, f: Sequence[float]) -> np.ndarray:
     """Generalized force tau = [X, Y, N] (N, N, N m) of the saturated command (eq. 3.2.9-3.2.10)."""
     x1, x2 = (float(x) for x in p.thruster_x)
-    return np.array(_saturated_tau(float(p.f_max), x1, x2, f))
+    return np.array(_saturated_tau(float(p.f_max), x1, x2, [float(c) for c in f]))
 
 
 def coriolis(p: MilliAmpereParams, nu: Sequence[float]) -> np.ndarray:
@@ -132,6 +137,8 @@ def _components(nu) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def planning_damping(p: MilliAmpereParams, nu) -> np.ndarray:
     """D_p(nu) nu of the planning model (eq. 3.2.8, Table A.0.1), for nu of shape (3,) or (3, n).
+
+    The planning model has no current; pass the velocity relative to the water to include one.
 
     d11p = -X_u - X_|u|u |u| - X_uuu u^2, d22p = -Y_v - Y_|v|v |v| - Y_vvv v^2, d33p = -N_r - N_|r|r |r|.
     """
@@ -189,7 +196,7 @@ class MilliAmpereModel:
     def derivative(self, state: Sequence[float], cmd: Sequence[float]) -> np.ndarray:
         """d/dt [x, y, psi, u, v, r] for the command ``cmd = [fx1, fy1, fx2, fy2]`` (N)."""
         _, _, psi, u, v, r = (float(s) for s in state)
-        return np.array(self._rhs(psi, u, v, r, *_saturated_tau(*self._tau_args, cmd)))
+        return np.array(self._rhs(psi, u, v, r, *_saturated_tau(*self._tau_args, [float(c) for c in cmd])))
 
     def advance(self, state: Sequence[float], cmd: Sequence[float], t_span: float, h_int: float = 0.01) -> np.ndarray:
         """Integrate ``state`` over ``t_span`` seconds with ``cmd`` held constant (zero-order hold).

@@ -67,6 +67,8 @@ def legal_angle(alpha: float, alpha_min: float, alpha_max: float) -> float:
     alpha = float(alpha)
     if not math.isfinite(alpha):
         return math.nan
+    if alpha_min <= alpha <= alpha_max:
+        return alpha  # exactly, without the round-off of the modulo below
     if alpha_max - alpha_min >= _TWO_PI:
         return min(max(alpha, alpha_min), alpha_max)
     a = alpha_min + (alpha - alpha_min) % _TWO_PI

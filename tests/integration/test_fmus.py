@@ -10,7 +10,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from fmus.build import validate
+from fmus.build import FMU_NAMES, build_fmus, validate
 from fmus.fmu_milliampere import ALT_NAMES
 from fmus.milliampere import MilliAmpereModel
 from fmus.northern_clipper import NorthernClipperModel
@@ -91,6 +91,16 @@ def nc_command(k: int) -> list[float]:
     alpha2 = [-0.3, -3.0, 1.5, -4.4, 2.9][(k // 70) % 5]
     return [1.5e5 + 1e5 * math.sin(0.05 * t), 2.5e5 * abs(math.cos(0.07 * t)), 1.2e5 * math.sin(0.1 * t),
             alpha1, alpha2]
+
+
+def test_build_is_idempotent_and_skips_up_to_date_fmus(built_fmus):
+    dest = built_fmus["MilliAmpere"].parent
+    before = {name: path.stat().st_mtime_ns for name, path in built_fmus.items()}
+    again = build_fmus(dest, FMU_NAMES)
+    assert again == built_fmus
+    assert {name: path.stat().st_mtime_ns for name, path in again.items()} == before
+    with pytest.raises(ValueError, match="MilliAmpere"):
+        build_fmus(dest, ["Milliampere"])
 
 
 @pytest.mark.parametrize("name", ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt"])
@@ -223,16 +233,19 @@ def test_current_makes_the_vessel_drift(built_fmus, open_plant):
         for plant in (still, east, north):
             plant.step(zero)
     assert np.array_equal(still.get(POSE_VEL), np.zeros(6))
-    for plant, (east_speed, north_speed) in ((east, (0.0, 0.5)), (north, (0.5, 0.0))):
+    # After 120 s the unpowered hull moves with the water: NED velocity R(psi)[u, v] near the current's.
+    for plant, current in ((east, (0.0, 0.5)), (north, (0.5, 0.0))):
         x, y, psi, u, v, r = plant.get(POSE_VEL)
-        ground = [math.cos(psi) * u - math.sin(psi) * v, math.sin(psi) * u + math.cos(psi) * v]
-        print(plant, x, y, psi, u, v, r, ground)
+        ned_velocity = (math.cos(psi) * u - math.sin(psi) * v, math.sin(psi) * u + math.cos(psi) * v)
+        assert ned_velocity == pytest.approx(current, abs=0.06)
+        assert np.dot((x, y), current) / 0.5 > 35.0
+    assert north.get(["y", "psi"]).tolist() == [0.0, 0.0]  # no sway or yaw from a head-on current
 
     clipper = open_plant(built_fmus["NorthernClipper"], current_speed=0.4, current_direction=math.pi)
     for _ in range(600):
         clipper.step(dict(zip(NC_INPUTS, [0.0] * 5)), dt=1.0)
     x, y, psi, u, v, r, _, _ = clipper.get(NC_OUTPUTS)
-    print(x, y, psi, u, v, r)
+    assert x < -150.0 and u == pytest.approx(-0.4, abs=0.01) and abs(y) < 1e-9
 
 
 def test_alt_variant_gives_the_same_trajectory_under_its_names(built_fmus, open_plant):
