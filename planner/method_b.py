@@ -22,8 +22,9 @@ from .errors import PlannerConfigError, PlanInfeasible
 from .roadmap import (
     DEFAULT_INFLATION_FRACTIONS,
     Route,
-    as_polygon,
+    coerce_polygon,
     free_space_polygon,
+    hull_half_length,
     hull_half_width,
     medial_axis,
     route,
@@ -84,11 +85,14 @@ class RoadmapPlan:
     """Clearance (m) the reduced waypoints keep from land: ``full_inflation`` unless a narrow passage forced less."""
     full_inflation: float
     """Asked clearance (m): hull half-width + margin."""
+    pose_radius: float
+    """Within this distance (m) of the start or dock a segment needs only that pose's own clearance."""
     connect_inflation: tuple[float, float]
     """Clearance (m) at which the start and the dock were joined to the medial axis."""
     hull_aware: bool
     """True when A* found a route whose every edge keeps ``full_inflation``."""
     no_path: bool
+    """True when no route joins the start and the dock; path and waypoints are then empty."""
     reason: str = ""
     """Why there is no path ("" when there is one)."""
     warnings: tuple[str, ...] = ()
@@ -107,6 +111,7 @@ def plan_roadmap(
     k_connect: int = 3,
     inflation_fractions: Sequence[float] = DEFAULT_INFLATION_FRACTIONS,
     hull_aware: bool = True,
+    pose_radius: float | None = None,
 ) -> RoadmapPlan:
     """Method B's road map from ``start_pose`` to ``dock_pose`` (thesis 3.2.4, Fig. 3.2.10).
 
@@ -115,7 +120,10 @@ def plan_roadmap(
     test asks for a clearance of hull half-width + ``margin`` (m) from land; see ``planner.roadmap`` for the
     fallbacks. ``max_edge`` (m) densifies the free-space boundary before triangulating (default: no
     refinement, as in the thesis). ``k_connect``: how many nearest reachable medial-axis nodes each pose is
-    joined to. A failure to find a path is reported (``no_path`` and ``reason``), not raised.
+    joined to. ``pose_radius`` (m, default hull half-length + inflation): within this distance of the start or
+    dock a segment needs only that pose's own clearance (a moored vessel lies closer to the quay than the
+    inflation). ``hull_aware`` False gives the thesis's hull-blind A* (the reduction still checks the hull). A
+    failure to find a path is reported (``no_path`` and ``reason``), not raised.
     """
     eta0 = _pose(start_pose, "start_pose")
     etad = _pose(dock_pose, "dock_pose")
@@ -123,12 +131,18 @@ def plan_roadmap(
         raise PlannerConfigError(f"margin must be a finite length >= 0 m, got {margin!r}")
     half_width = hull_half_width(hull)
     full = half_width + float(margin)
+    if pose_radius is None:
+        pose_radius = hull_half_length(hull) + full
     free = free_space_polygon(harbor, obstacles)
     tris = triangulate(free, max_edge)
     axis = medial_axis(tris)
-    common = dict(triangles=tuple(t for t in tris), nodes=axis.nodes, edges=axis.edges, full_inflation=full)
-    res = route(free, axis, eta0[:2], etad[:2], full, k_connect=k_connect, fractions=inflation_fractions,
-                hull_aware=hull_aware) if not free.is_empty else "the obstacles cover the whole harbor"
+    common = dict(triangles=tuple(t for t in tris), nodes=axis.nodes, edges=axis.edges, full_inflation=full,
+                  pose_radius=float(pose_radius))
+    if free.is_empty:
+        res: Route | str = "the obstacles cover the whole harbor"
+    else:
+        res = route(free, axis, eta0[:2], etad[:2], full, k_connect=k_connect, fractions=inflation_fractions,
+                    hull_aware=hull_aware, pose_radius=pose_radius)
     if not isinstance(res, Route):
         empty = np.zeros((0, 2))
         return RoadmapPlan(**common, path=empty, waypoints=empty, path_cost=math.inf, inflation=0.0,
@@ -160,7 +174,7 @@ def initial_guess(
     *,
     travel_fraction: float = 0.8,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Straight-line initial guess through the reduced waypoints (thesis 3.2.4, Fig. 10c), at constant speed.
+    """Straight-line initial guess through the reduced waypoints (thesis 3.2.4, Fig. 3.2.10c), at constant speed.
 
     The polyline start -> waypoints -> dock (start and dock positions are added unless they already are the
     first / last waypoint) is travelled at one constant speed V and the vessel then holds the dock pose at rest:
@@ -345,9 +359,8 @@ def _aligned_min_area_ellipse(pts: np.ndarray, semi0: np.ndarray) -> tuple[np.nd
             qa = du * du + dw * dw
             qb = 2.0 * (u * du + w * dw)
             qc = u * u + w * w - 1.0
-            # qa a^2 + qb a + qc = 0 with qc < 0 has one positive root; qa = 0 leaves the linear case
-            disc = np.sqrt(qb * qb - 4 * qa * qc)
-            den = np.where(qa > 0, 0.5 * (-qb + disc), qb)
+            # positive root of qa a^2 + qb a + qc (qc < 0, qa >= 0) in the cancellation-free form -2 qc / (qb + D)
+            den = 0.5 * (qb + np.sqrt(qb * qb - 4 * qa * qc))
             roots = np.where(den > 0, -qc / np.maximum(den, 1e-300), np.inf)
             amax = min(float(roots.min()), *(-z[k] / step[k] for k in (0, 1) if step[k] < 0), math.inf)
             lam = math.sqrt(dec)
@@ -379,7 +392,7 @@ def fit_ellipse(obstacle_polygon, hull_margin: float = 0.0) -> Ellipse:
     to a round buffer whose radius is enlarged so the buffer's chords lie outside the true offset curve. The
     result is finally scaled up, if rounding requires, so that every fitted vertex has level <= 1.
     """
-    poly = as_polygon(obstacle_polygon, "obstacle")
+    poly = coerce_polygon(obstacle_polygon, "obstacle")
     if not (hull_margin >= 0 and math.isfinite(hull_margin)):
         raise PlannerConfigError(f"hull_margin must be a finite length >= 0 m, got {hull_margin!r}")
     rect = shapely.oriented_envelope(poly)
@@ -432,10 +445,11 @@ def largest_convex_free_set(harbor, keep, *, max_cuts: int | None = None) -> Pol
     poses). A convex harbor is returned as it is. Otherwise, starting from the harbor's convex hull, the land
     still inside the set is cut away one half-plane at a time: take the land point q nearest to conv(keep) and
     cut with the candidate line through q that leaves the largest area while keeping conv(keep) on the water
-    side. The candidates are the line perpendicular to q's nearest-point direction (always valid: it separates
-    q from conv(keep) by convexity) and the supporting lines of the harbor edges at q (the edge q lies on, or
-    both edges when q is a reflex vertex). Each cut passes through a point of the harbor boundary, so the set
-    touches land without covering it. This greedy set is maximal for its cuts, not the maximum-area convex
+    side. The candidates are the line perpendicular to q's nearest-point direction (always valid: no land near q
+    lies on its water side, or it would be nearer) and the supporting lines of the harbor edges at q (the edge
+    q lies on, or both edges when q is a reflex vertex); should the same q come back, only the first is used.
+    Each cut passes (within 1e-9 of the harbor's size) through a point of the harbor boundary, so the set touches
+    land without covering it. This greedy set is maximal for its cuts, not the maximum-area convex
     subset (an O(n^7)-type problem).
 
     The obstacles are not land: method B keeps clear of them with ellipses (eq. 3.2.21).
@@ -443,7 +457,10 @@ def largest_convex_free_set(harbor, keep, *, max_cuts: int | None = None) -> Pol
     Raises PlannerConfigError for bad input and PlanInfeasible when no convex subset of the harbor holds all of
     ``keep`` (land between the points: method B's single S_s cannot serve that scenario; use method A).
     """
-    h = as_polygon(harbor, "harbor")
+    h = coerce_polygon(harbor, "harbor")
+    if len(h.interiors):
+        raise PlannerConfigError("harbor: give the outline without holes; islands and piers inside the water are "
+                                 "obstacles")
     pts = np.asarray(keep, dtype=float).reshape(-1, 2) if np.size(keep) else np.zeros((0, 2))
     if not np.all(np.isfinite(pts)):
         raise PlannerConfigError("keep: expected finite (k, 2) positions in metres")
@@ -459,13 +476,15 @@ def largest_convex_free_set(harbor, keep, *, max_cuts: int | None = None) -> Pol
     scale = math.hypot(h.bounds[2] - h.bounds[0], h.bounds[3] - h.bounds[1])
     tol = 1e-9 * scale
     if not h.buffer(tol).covers(kh):
-        raise PlanInfeasible("no convex part of the harbor holds both poses: land lies between the start and the "
-                             "dock, so method B's single convex spatial set cannot serve; use method A")
+        raise PlanInfeasible("no convex part of the harbor holds all the points to keep: land lies between them (e.g. "
+                             "the start and the dock), so method B's single convex spatial set cannot serve; use "
+                             "method A")
     hv = np.asarray(h.exterior.coords)[:-1]
     nv = len(hv)
     cuts = max_cuts if max_cuts is not None else 4 * nv + 16
     c_set: Polygon = hull
     h_grown = h.buffer(tol, join_style="mitre")
+    q_prev = None
     for _ in range(cuts):
         land = c_set.difference(h_grown)
         if land.is_empty or land.area <= 1e-12 * h.area:
@@ -478,25 +497,29 @@ def largest_convex_free_set(harbor, keep, *, max_cuts: int | None = None) -> Pol
             raise PlanInfeasible("a point to keep lies on the harbor boundary next to land that must be cut away; "
                                  "move the start or dock pose off the boundary")
         normals = [d]
+        repeat = q_prev is not None and np.linalg.norm(q - q_prev) <= 1e3 * tol
+        q_prev = q
         dv = np.linalg.norm(hv - q, axis=1)
         iv = int(np.argmin(dv))
         if dv[iv] <= 1e3 * tol:
-            edge_ids = [(iv - 1) % nv, iv]
+            e_in, e_out = hv[iv] - hv[iv - 1], hv[(iv + 1) % nv] - hv[iv]
+            reflex = e_in[0] * e_out[1] - e_in[1] * e_out[0] < 0
+            # at a convex vertex the land lies beyond either edge, so no single edge line removes it
+            edge_ids = [(iv - 1) % nv, iv] if reflex else []
         else:
             a, b = hv, np.roll(hv, -1, axis=0)
             ab = b - a
             tpar = np.clip(np.einsum("ij,ij->i", q - a, ab) / np.einsum("ij,ij->i", ab, ab), 0, 1)
             edge_ids = [int(np.argmin(np.linalg.norm(a + tpar[:, None] * ab - q, axis=1)))]
-        for e in edge_ids:
+        for e in edge_ids if not repeat else ():
             ed = hv[(e + 1) % nv] - hv[e]
             normals.append(np.array([-ed[1], ed[0]]))
         best: Polygon | None = None
+        # edge normals point into the water (CCW outline): their half-plane drops the land along that edge, and at
+        # a reflex vertex the whole land wedge, which lies on the land side of both edges
         for n in normals:
             n = n / np.linalg.norm(n)
-            side = (pts - q) @ n
-            if np.all(side < -tol):
-                n, side = -n, -side
-            if not np.all(side > tol):
+            if not np.all((pts - q) @ n > tol):
                 continue
             cand = c_set.intersection(_half_plane(q + tol * n, n, 4 * scale))
             if cand.geom_type == "Polygon" and (best is None or cand.area > best.area):

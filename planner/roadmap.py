@@ -21,13 +21,21 @@ harbor shrunk by it (exact Minkowski distance, no polygonal buffer). A* first ru
 edges with that clearance, so a gap narrower than the hull is avoided when a wider route exists. If the test
 blocks everything (a passage narrower than the hull), the inflation steps down (by default 100, 75, 50, 25,
 0 % of the full value) and the value used is reported. Segments that end at the start or dock pose are held
-to at most that pose's own clearance: a vessel moored at a quay sits closer to it than the full inflation.
+to that pose's own clearance within a radius of the pose (``pose_radius``, default in ``plan_roadmap`` the hull's
+half-length + the inflation) and to the full inflation beyond: a vessel moored at a quay sits closer to it than
+the full inflation, and may leave or reach it, but not run along it.
 The half-width covers the hull's sweep along a straight segment, not its length when turning; the OCP's
 hull-vertex constraints (eq. 3.2.23) and ellipses (eq. 3.2.21) remain the safety guarantee.
 
-Refinement. CDT of a sparse polygon (a 100 x 60 m harbor with three 10 m squares has 16 vertices) makes long,
-thin triangles whose centroids hug the walls and zig-zag; densifying the boundary to ``max_edge`` before
-triangulating gives rounder triangles and a medial axis nearer the true one (see ``triangle_quality``).
+Refinement (``max_edge``, measured). CDT of a sparse outline makes long, thin triangles (the 100 x 60 m harbor
+with three 10 m squares: 20 triangles, smallest angle 3.9 deg). Splitting the boundary edges to at most
+``max_edge`` before triangulating rounds them at first (max_edge = diagonal / 4: smallest angle 16 deg; the
+Clipper harbor 14 -> 30 deg), but shapely's CDT adds no interior points, so finer splitting builds fans of
+slivers again (diagonal / 32: 5 deg). It does not buy a better route: the A* path through more centroids
+zig-zags and grows (+9 % at diagonal / 4, +52 % at diagonal / 32 in that harbor; +50 % and +280 % with an
+obstacle in front of the quay, whose medial path's least clearance fell from 8.3 to 3.3 m), while the
+reduced path's length moved by -0.4 to +12 % (mostly under 5 %). The default is therefore no refinement, as
+in the thesis; ``triangle_quality`` reports the shape statistics.
 """
 from __future__ import annotations
 
@@ -45,22 +53,21 @@ from .search import astar
 __all__ = [
     "DEFAULT_INFLATION_FRACTIONS",
     "MedialAxis",
+    "Route",
     "SegmentChecker",
-    "as_polygon",
+    "coerce_polygon",
     "free_space_polygon",
+    "hull_half_length",
     "hull_half_width",
     "medial_axis",
     "reduce_waypoints",
     "route",
     "triangle_quality",
     "triangulate",
-    "Route",
 ]
 
 DEFAULT_INFLATION_FRACTIONS = (1.0, 0.75, 0.5, 0.25, 0.0)
 """Fractions of the full inflation tried in turn when a collision test blocks every option."""
-
-_REL_TOL = 1e-9
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -68,8 +75,11 @@ _REL_TOL = 1e-9
 # --------------------------------------------------------------------------------------------------------------
 
 
-def as_polygon(obj, what: str = "polygon") -> Polygon:
-    """A valid shapely Polygon from a Polygon, an (n, 2) sequence of vertices (m), or an object with ``.polygon``.
+def coerce_polygon(obj, what: str = "polygon") -> Polygon:
+    """A valid, counter-clockwise shapely Polygon from a Polygon, (n, 2) vertices (m), or an object with ``.polygon``.
+
+    (Overlaps ``planner.geometry.as_polygon``; kept here, with the caller's name for the input in the message and
+    scenario ``ObstacleConfig``-like objects accepted, until the two are merged.)
 
     Raises PlannerConfigError naming ``what`` when the outline has fewer than 3 vertices, non-finite
     coordinates, zero area, or self-intersects.
@@ -96,9 +106,12 @@ def as_polygon(obj, what: str = "polygon") -> Polygon:
 
 
 def free_space_polygon(harbor, obstacles: Iterable = ()) -> Polygon | MultiPolygon:
-    """Free water F = harbor minus the union of the obstacles (m). A MultiPolygon when the obstacles split it."""
-    h = as_polygon(harbor, "harbor")
-    obs = [as_polygon(o, f"obstacle {i}") for i, o in enumerate(obstacles)]
+    """Free water F = harbor minus the union of the obstacles (m). A MultiPolygon when the obstacles split it.
+
+    (Same as ``planner.geometry.free_space`` apart from the error messages, which name the harbor or obstacle i.)
+    """
+    h = coerce_polygon(harbor, "harbor")
+    obs = [coerce_polygon(o, f"obstacle {i}") for i, o in enumerate(obstacles)]
     free = h.difference(shapely.union_all(obs)) if obs else h
     if free.is_empty:
         return MultiPolygon()
@@ -107,38 +120,51 @@ def free_space_polygon(harbor, obstacles: Iterable = ()) -> Polygon | MultiPolyg
     return free
 
 
+def _hull_vertices(hull) -> np.ndarray:
+    v = np.asarray(getattr(hull, "hull", hull), dtype=float)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
+        raise PlannerConfigError(f"hull: expected an (n, 2) array of n >= 3 finite body-frame vertices (m), "
+                                 f"got shape {v.shape}")
+    return v
+
+
 def hull_half_width(hull) -> float:
     """Half-width of the hull (m): max |y| over the body-frame vertices (x forward, y starboard).
 
     ``hull`` is an (n, 2) vertex array or an object with a ``.hull`` array (the vessel parameter classes). The
     largest |y| rather than half the y-span keeps the value safe for a hull asymmetric about its centreline.
     """
-    verts = getattr(hull, "hull", hull)
-    v = np.asarray(verts, dtype=float)
-    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
-        raise PlannerConfigError(f"hull: expected an (n, 2) array of n >= 3 finite body-frame vertices (m), "
-                                 f"got shape {v.shape}")
-    return float(np.max(np.abs(v[:, 1])))
+    return float(np.max(np.abs(_hull_vertices(hull)[:, 1])))
+
+
+def hull_half_length(hull) -> float:
+    """Half-length of the hull (m): max |x| over the body-frame vertices (same input as ``hull_half_width``)."""
+    return float(np.max(np.abs(_hull_vertices(hull)[:, 0])))
 
 
 class SegmentChecker:
-    """Clearance test of straight segments in a free space F (m), with per-pose exemptions.
+    """Clearance test of straight segments in a free space F (m), with relaxed rules at given poses.
 
     A segment a-b is *blocked* at inflation r when it leaves F or comes closer than r to F's boundary (obstacle
     edges and harbor boundary alike), i.e. it meets an obstacle grown by r or leaves the harbor shrunk by r. The
     distance is exact (GEOS ``dwithin`` on the prepared boundary); r = 0 is the plain test (touching allowed).
 
-    For a segment with an endpoint at one of ``exempt_points`` (the start and dock positions) the inflation is
-    capped just below that point's own clearance, so a pose closer to land than r can still be left or reached.
+    ``exempt_points`` (the start and dock positions) may lie closer than r to land (a vessel moored at a quay).
+    A segment ending at such a point p of clearance c < r is held to just under c along its whole length and to
+    the full r beyond ``exempt_radius`` (m) of p, so a vessel may leave or reach p but not run along the land.
+    ``exempt_radius`` None means 2 r.
     """
 
-    def __init__(self, free: Polygon | MultiPolygon, exempt_points: Sequence = ()):
+    def __init__(self, free: Polygon | MultiPolygon, exempt_points: Sequence = (), exempt_radius: float | None = None):
         self.free = free
         self.boundary = free.boundary
         shapely.prepare(self.free)
         shapely.prepare(self.boundary)
         self.exempt = np.asarray(exempt_points, dtype=float).reshape(-1, 2)
         self.exempt_clearance = np.array([self.clearance(p) for p in self.exempt])
+        if exempt_radius is not None and not (exempt_radius >= 0 and math.isfinite(exempt_radius)):
+            raise PlannerConfigError(f"exempt_radius must be a finite length >= 0 m, got {exempt_radius!r}")
+        self.exempt_radius = exempt_radius
 
     def clearance(self, p) -> float:
         """Distance (m) from point p to land (the boundary of F); 0 outside F."""
@@ -157,14 +183,27 @@ class SegmentChecker:
         b = np.atleast_2d(np.asarray(b, dtype=float))
         a, b = np.broadcast_arrays(a, b)
         r = np.broadcast_to(np.asarray(inflation, dtype=float), (a.shape[0],)).copy()
+        cap = r.copy()
+        length = np.maximum(np.linalg.norm(b - a, axis=1), 1e-300)
+        ta, tb = np.zeros_like(r), np.ones_like(r)
         for e, c in zip(self.exempt, self.exempt_clearance):
-            at_e = np.all(a == e, axis=1) | np.all(b == e, axis=1)
-            r[at_e] = np.minimum(r[at_e], c * (1.0 - 1e-6))
+            c_in = c * (1.0 - 1e-6)
+            rho = 2.0 * r if self.exempt_radius is None else np.full_like(r, self.exempt_radius)
+            at_a = np.all(a == e, axis=1) & (c_in < r)
+            at_b = np.all(b == e, axis=1) & (c_in < r)
+            cap[at_a | at_b] = np.minimum(cap[at_a | at_b], c_in)
+            ta[at_a] = np.maximum(ta[at_a], rho[at_a] / length[at_a])
+            tb[at_b] = np.minimum(tb[at_b], 1.0 - rho[at_b] / length[at_b])
         segs = shapely.linestrings(np.stack([a, b], axis=1))
         out = ~shapely.covers(self.free, segs)
-        check = ~out & (r > 0.0)
+        check = ~out & (cap > 0.0)
         if np.any(check):
-            out[check] = shapely.dwithin(self.boundary, segs[check], r[check])
+            out[check] = shapely.dwithin(self.boundary, segs[check], cap[check])
+        far = ~out & (cap < r) & (ta < tb)
+        if np.any(far):
+            d = (b - a)[far]
+            sub = shapely.linestrings(np.stack([a[far] + ta[far, None] * d, a[far] + tb[far, None] * d], axis=1))
+            out[far] = shapely.dwithin(self.boundary, sub, r[far])
         return out
 
 
@@ -313,7 +352,7 @@ def reduce_waypoints(path: np.ndarray, checker: SegmentChecker, inflation: float
     with path[0] and path[-1] kept, or None when some point has no clear earlier point at this inflation.
     """
     pts = np.asarray(path, dtype=float).reshape(-1, 2)
-    if len(pts) <= 2:
+    if len(pts) < 2:
         return pts.copy()
     i = len(pts) - 1
     kept = [i]
@@ -375,13 +414,15 @@ def _connections(checker: SegmentChecker, pose_xy: np.ndarray, nodes: np.ndarray
 
 def route(free: Polygon | MultiPolygon, axis: MedialAxis, start_xy, dock_xy, inflation: float, *,
           k_connect: int = 3, fractions: Sequence[float] = DEFAULT_INFLATION_FRACTIONS,
-          hull_aware: bool = True) -> Route | str:
+          hull_aware: bool = True, pose_radius: float | None = None) -> Route | str:
     """Shortest medial-axis route from ``start_xy`` to ``dock_xy`` and its reduced waypoints, or a reason string.
 
     ``inflation`` (m) is the full clearance asked of every segment (hull half-width + margin); ``fractions`` are
-    the steps tried when it blocks everything. A* uses a Euclidean heuristic, admissible because every edge
-    costs at least the straight distance between its ends. Returns a str explaining why no route exists when
-    a pose is outside F, cannot be joined to the graph, or the two poses lie in different parts of F.
+    the steps tried when it blocks everything. ``pose_radius`` (m): within this distance of the start or dock a
+    segment needs only that pose's own clearance (``SegmentChecker``'s ``exempt_radius``; None = 2 inflation).
+    A* uses a Euclidean heuristic, admissible because every edge costs at least the straight distance between
+    its ends. Returns a str explaining why no route exists when a pose is outside F, cannot be joined to the
+    graph, or the two poses lie in different parts of F.
     """
     s = np.asarray(start_xy, dtype=float).reshape(2)
     g = np.asarray(dock_xy, dtype=float).reshape(2)
@@ -392,11 +433,11 @@ def route(free: Polygon | MultiPolygon, axis: MedialAxis, start_xy, dock_xy, inf
     if k_connect < 1:
         raise PlannerConfigError(f"k_connect must be >= 1, got {k_connect!r}")
     levels = sorted({float(inflation), 0.0} | {float(f) * inflation for f in fractions}, reverse=True)
-    checker = SegmentChecker(free, exempt_points=(s, g))
+    checker = SegmentChecker(free, exempt_points=(s, g), exempt_radius=pose_radius)
     for name, p in (("start", s), ("dock", g)):
         if not checker.inside(p):
-            return f"the {name} position ({p[0]:.2f}, {p[1]:.2f}) m is not in free water (inside an obstacle " \
-                   "or outside the harbor)"
+            return (f"the {name} position ({p[0]:.2f}, {p[1]:.2f}) m is not in free water (inside an obstacle "
+                    "or outside the harbor)")
     warnings: list[str] = []
     links, used = {}, {}
     for name, p in (("start", s), ("dock", g)):
