@@ -38,16 +38,13 @@ import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
-from planner.geometry import (
+from .geometry import (
     _area,
     _clip,
-    _strip_collinear,
     as_polygon,
     as_vertices,
     convex_pieces,
     free_space,
-    halfspaces,
-    is_convex,
     points_in_halfspaces,
     signed_area,
 )
@@ -178,7 +175,7 @@ def decompose(
                 continue
             cons0 = ws_cons + [(-nx, -ny, -c)]
             seed = (mx + nx * 1e-6 * ext, my + ny * 1e-6 * ext)
-            intruders = [j for j in range(len(convs)) if j != k and ctx.intrudes(p0, cons0, j)]
+            intruders = [j for j in range(len(convs)) if j != k and ctx.intrudes(p0, j)]
             intruders.sort(key=lambda j: min(nx * x + ny * y for x, y in convs[j].verts) - c)
             for ci in range(len(intruders) + 1):
                 poly, cons = p0, cons0
@@ -210,16 +207,22 @@ def decompose(
         if verifier.reason(poly) is not None:
             n_rejected += 1
             continue
-        store.add(cons)
+        store.add(poly, cons)
         kept.append((poly, cons, src))
 
     free = free_space(h, obs)
     n_fill = 0
     if fill_gaps and not free.is_empty:
         margin = 0.005 * ext if fill_margin is None else fill_margin
-        cells, rejected = _fill(free, margin, fill_samples, kept, ws_list, ws_cons, ctx, verifier, store)
+        cells, rejected = _fill(free, margin, fill_samples, ws_list, ws_cons, ctx, verifier, store)
         n_fill, n_rejected = len(cells), n_rejected + rejected
-        kept += cells
+        if cells:  # a fill cell can swallow a smaller tangent region
+            index = _ContainmentIndex(eps)
+            for poly, cons, _ in cells:
+                index.add(poly, cons)
+            before = len(kept)
+            kept = [cand for cand in kept if not index.contained(cand[0])] + cells
+            n_duplicates += before + len(cells) - len(kept)
 
     regions = tuple(_region(poly, src, tol) for poly, _, src in kept)
     return Decomposition(
@@ -275,7 +278,7 @@ class _Convex:
         v = np.asarray(vertices, dtype=float)
         if signed_area(v) < 0:
             v = v[::-1]
-        verts = _strip_collinear([tuple(map(float, p)) for p in v], 1e-12)
+        verts = _drop_straight([tuple(map(float, p)) for p in v])
         self.verts = verts
         edges = []
         for (ax, ay), (bx, by) in zip(verts, verts[1:] + verts[:1]):
@@ -296,22 +299,32 @@ class _Context:
     def __init__(self, convs: list[_Convex], eps: float, area_tol: float, min_area: float) -> None:
         self.convs, self.eps, self.area_tol, self.min_area = convs, eps, area_tol, min_area
 
-    def intrudes(self, poly: list, cons: list, j: int) -> bool:
-        """Whether blocker ``j`` overlaps the interior of ``poly`` (= the intersection of ``cons``)."""
+    def intrudes(self, poly: list, j: int) -> bool:
+        """Whether blocker ``j`` overlaps the interior of the CCW convex ``poly`` (separating-axis test)."""
         blk, eps = self.convs[j], self.eps
         x0, y0, x1, y1 = blk.bbox
-        xs, ys = [p[0] for p in poly], [p[1] for p in poly]
-        if min(xs) >= x1 - eps or max(xs) <= x0 + eps or min(ys) >= y1 - eps or max(ys) <= y0 + eps:
+        px0, py0, px1, py1 = _bbox(poly)
+        if px0 >= x1 - eps or px1 <= x0 + eps or py0 >= y1 - eps or py1 <= y0 + eps:
             return False
         for nx, ny, c, _, _ in blk.edges:
-            if min(nx * x + ny * y for x, y in poly) >= c - eps:
-                return False
-        piece = blk.verts
-        for ax, ay, b in cons:
-            piece = _clip(piece, ax, ay, b, eps)
-            if len(piece) < 3:
-                return False
-        return _area(piece) > self.area_tol
+            lim = c - eps
+            for x, y in poly:
+                if nx * x + ny * y < lim:
+                    break
+            else:
+                return False  # poly lies beyond this blocker edge
+        verts = blk.verts
+        ax, ay = poly[-1]
+        for bx, by in poly:
+            ex, ey = bx - ax, by - ay
+            lim = -eps * math.hypot(ex, ey)
+            for x, y in verts:
+                if ey * (x - ax) - ex * (y - ay) < lim:
+                    break
+            else:
+                return False  # the blocker lies beyond this edge of poly
+            ax, ay = bx, by
+        return True
 
     def cut_away(self, poly: list, cons: list, blockers: list[int], seed: tuple[float, float]):
         """Cut each blocker still inside ``poly`` by its edge line keeping ``seed`` and the most area.
@@ -321,7 +334,7 @@ class _Context:
         """
         eps = self.eps
         for j in blockers:
-            if not self.intrudes(poly, cons, j):
+            if not self.intrudes(poly, j):
                 continue
             best, best_area, best_con = None, -1.0, None
             for nx, ny, c, _, _ in self.convs[j].edges:
@@ -338,36 +351,41 @@ class _Context:
 
 
 class _ContainmentIndex:
-    """Half-space forms of the kept regions, to test quickly whether a new polygon lies inside one of them."""
+    """Half-space forms and bounding boxes of the kept regions, to test whether a polygon lies inside one."""
 
     def __init__(self, eps: float) -> None:
         self.eps = eps
-        self.rows: list[tuple[float, float, float]] = []
-        self.starts: list[int] = []
-        self._cache = None
+        self.regions: list[tuple[tuple[float, float, float, float], list]] = []
 
-    def add(self, cons: list) -> None:
-        self.starts.append(len(self.rows))
-        self.rows.extend(cons)
-        self._cache = None
+    def add(self, poly: list, cons: list) -> None:
+        self.regions.append((_bbox(poly), cons))
 
     def contained(self, poly: list) -> bool:
-        if not self.rows:
-            return False
-        if self._cache is None:
-            self._cache = np.asarray(self.rows, dtype=float), np.asarray(self.starts)
-        rows, starts = self._cache
-        v = np.asarray(poly, dtype=float)
-        viol = np.any(v @ rows[:, :2].T > rows[:, 2] + self.eps, axis=0)
-        return bool(np.any(~np.logical_or.reduceat(viol, starts)))
+        eps = self.eps
+        x0, y0, x1, y1 = _bbox(poly)
+        for (a0, b0, a1, b1), cons in self.regions:
+            if x0 < a0 - eps or y0 < b0 - eps or x1 > a1 + eps or y1 > b1 + eps:
+                continue
+            if all(ax * x + ay * y <= b + eps for ax, ay, b in cons for x, y in poly):
+                return True
+        return False
 
     def covered(self, points: np.ndarray) -> np.ndarray:
-        """Which points lie in at least one stored region."""
-        if not self.rows:
-            return np.zeros(len(points), dtype=bool)
-        rows = np.asarray(self.rows, dtype=float)
-        viol = points @ rows[:, :2].T > rows[:, 2] + self.eps  # (P, M)
-        return np.any(~np.logical_or.reduceat(viol, np.asarray(self.starts), axis=1), axis=1)
+        """Which points lie in at least one stored region (regions tested in order, on the points left)."""
+        hit = np.zeros(len(points), dtype=bool)
+        for _, cons in self.regions:
+            left = np.flatnonzero(~hit)
+            if len(left) == 0:
+                break
+            r = np.asarray(cons, dtype=float)
+            hit[left] = np.all(points[left] @ r[:, :2].T <= r[:, 2] + self.eps, axis=1)
+        return hit
+
+
+def _bbox(poly: list) -> tuple[float, float, float, float]:
+    xs = [p[0] for p in poly]
+    ys = [p[1] for p in poly]
+    return min(xs), min(ys), max(xs), max(ys)
 
 
 class _Verifier:
@@ -380,10 +398,9 @@ class _Verifier:
         shapely.prepare(harbor)
 
     def reason(self, poly: list) -> str | None:
-        v = np.asarray(poly, dtype=float)
-        if len(v) < 3 or not is_convex(v):
-            return "not a convex polygon"
-        p = Polygon(v)
+        if not _is_convex_ccw(poly):
+            return "not a convex counter-clockwise polygon"
+        p = Polygon(poly)
         if not p.is_valid or p.area <= self.min_area:
             return f"degenerate (area {p.area:.3g} m^2)"
         outside = p.difference(self.harbor).area
@@ -397,7 +414,7 @@ class _Verifier:
         return None
 
 
-def _fill(free, margin, samples, kept, ws_list, ws_cons, ctx: _Context, verifier: _Verifier, store: _ContainmentIndex):
+def _fill(free, margin, samples, ws_list, ws_cons, ctx: _Context, verifier: _Verifier, store: _ContainmentIndex):
     """Seed cells at grid samples of the shrunk free space that no region covers (largest clearance first)."""
     target = free.buffer(-margin) if margin > 0 else free
     if target.is_empty:
@@ -420,7 +437,7 @@ def _fill(free, margin, samples, kept, ws_list, ws_cons, ctx: _Context, verifier
     while open_.any() and len(cells) + rejected < limit:
         i = int(np.flatnonzero(open_)[np.argmax(depth[open_])])
         seed = (float(pts[i, 0]), float(pts[i, 1]))
-        order = sorted(range(len(ctx.convs)), key=lambda j: max(nx * seed[0] + ny * seed[1] - c for nx, ny, c, _, _ in ctx.convs[j].edges))
+        order = sorted(range(len(ctx.convs)), key=lambda j: _beyond(ctx.convs[j], seed))
         cut = ctx.cut_away(ws_list, ws_cons, order, seed)
         open_[i] = False
         if cut is None or verifier.reason(cut[0]) is not None:
@@ -428,15 +445,65 @@ def _fill(free, margin, samples, kept, ws_list, ws_cons, ctx: _Context, verifier
             continue
         poly, cons = cut
         cells.append((poly, cons, (-1, -1, len(cells))))
-        store.add(cons)
+        store.add(poly, cons)
         c = np.asarray(cons, dtype=float)
         open_ &= ~np.all(pts @ c[:, :2].T <= c[:, 2] + ctx.eps, axis=1)
     return cells, rejected
 
 
+def _beyond(blk: _Convex, p: tuple[float, float]) -> float:
+    """How far ``p`` lies beyond the blocker (max signed distance to its edge lines): a proximity order."""
+    return max(nx * p[0] + ny * p[1] - c for nx, ny, c, _, _ in blk.edges)
+
+
 def _region(poly: list, source: tuple[int, int, int], tol: float) -> Region:
-    v = np.asarray(_strip_collinear(poly, 1e-12), dtype=float)
-    if signed_area(v) < 0:
-        v = v[::-1]
-    A, b = halfspaces(v, tol)
-    return Region(vertices=v, A=A, b=b, area=abs(signed_area(v)), source=source)
+    v = _drop_straight(poly)
+    rows, offs = [], []
+    for (ax, ay), (bx, by) in zip(v, v[1:] + v[:1]):
+        dx, dy = bx - ax, by - ay
+        length = math.hypot(dx, dy)
+        rows.append((dy / length, -dx / length))
+        offs.append((dy * ax - dx * ay) / length)
+    return Region(
+        vertices=np.asarray(v, dtype=float), A=np.asarray(rows), b=np.asarray(offs), area=_area(v), source=source
+    )
+
+
+def _turn(o: tuple, a: tuple, b: tuple) -> float:
+    return (a[0] - o[0]) * (b[1] - a[1]) - (a[1] - o[1]) * (b[0] - a[0])
+
+
+def _drop_straight(poly: list, rel: float = 1e-12) -> list:
+    """Drop repeated and collinear vertices of a vertex list (pure Python)."""
+    xs, ys = [p[0] for p in poly], [p[1] for p in poly]
+    ext = max(max(xs) - min(xs), max(ys) - min(ys))
+    eps2 = rel * ext * ext
+    out = list(poly)
+    changed = True
+    while changed and len(out) > 3:
+        changed = False
+        for i in range(len(out)):
+            o, a, b = out[i - 1], out[i], out[(i + 1) % len(out)]
+            if abs(_turn(o, a, b)) <= eps2 and (a[0] - o[0]) * (b[0] - a[0]) + (a[1] - o[1]) * (b[1] - a[1]) >= 0:
+                del out[i]
+                changed = True
+                break
+    return out
+
+
+def _is_convex_ccw(poly: list, rel: float = 1e-9) -> bool:
+    """Whether a vertex list is a convex, counter-clockwise polygon with positive area (pure Python)."""
+    n = len(poly)
+    if n < 3:
+        return False
+    xs, ys = [p[0] for p in poly], [p[1] for p in poly]
+    ext = max(max(xs) - min(xs), max(ys) - min(ys))
+    eps2 = rel * ext * ext
+    winding = 0.0
+    for i in range(n):
+        o, a, b = poly[i - 2], poly[i - 1], poly[i]
+        t = _turn(o, a, b)
+        if t < -eps2:
+            return False
+        winding += math.atan2(t, (a[0] - o[0]) * (b[0] - a[0]) + (a[1] - o[1]) * (b[1] - a[1]))
+    return abs(winding - 2.0 * math.pi) < 1e-6 and _area(poly) > eps2

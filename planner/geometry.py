@@ -24,6 +24,8 @@ import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
+from .errors import PlannerError
+
 __all__ = [
     "Clearance",
     "GeometryError",
@@ -45,8 +47,12 @@ __all__ = [
 ]
 
 
-class GeometryError(ValueError):
-    """A polygon that cannot be used as given (wrong shape, degenerate, not convex where required, invalid)."""
+class GeometryError(PlannerError, ValueError):
+    """A polygon that cannot be used as given (wrong shape, degenerate, not convex where required, invalid).
+
+    A ``ValueError`` (bad input) under the package root ``PlannerError``. It belongs in ``planner/errors.py``
+    and lives here only until it is moved there.
+    """
 
 
 def as_vertices(polygon) -> np.ndarray:
@@ -78,10 +84,12 @@ def as_polygon(polygon) -> Polygon:
     Raises ``GeometryError`` naming the GEOS reason when the polygon is invalid (self-intersecting, ...).
     """
     poly = polygon if isinstance(polygon, Polygon) else Polygon(as_vertices(polygon))
-    if poly.is_empty or poly.area <= 0.0:
-        raise GeometryError("polygon has zero area")
+    if poly.is_empty:
+        raise GeometryError("polygon is empty")
     if not poly.is_valid:
         raise GeometryError(f"polygon is invalid: {shapely.is_valid_reason(poly)}")
+    if poly.area <= 0.0:
+        raise GeometryError("polygon has zero area")
     return poly
 
 
