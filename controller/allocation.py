@@ -21,7 +21,8 @@ minimum-norm solution, scaled, is feasible) keeps every DOF's sign. If the least
 DOF i less than ``sign_floor`` * s |tau_i| in the demanded direction, the forces are moved from p towards the
 scaled solution, along the segment between them (feasible: the feasible set of forces is convex), just far
 enough that every DOF keeps at least that share. So an infeasible tau gives a tau_achieved with the same sign
-as tau in every DOF where tau is non-zero.
+as tau in every DOF where tau is non-zero (for the Clipper: once a sign-preserving solution exists at the
+commanded angles, i.e. not while an azimuth is still turning towards where it is needed).
 
 milliAmpere (thesis eq. 3.2.9-3.2.10)
 -------------------------------------
@@ -49,19 +50,27 @@ which is *not* wrapped: an angle is always reached along the legal arc, never th
    B_e^T)^-1 tau with W = diag(1 / f_max^2) (use each thruster in proportion to its capacity) gives the
    desired azimuth forces; if it violates |(fx_j, fy_j)| <= f_max or the tunnel limits, the weighted
    least-squares problem over those (convex) limits is solved as for the milliAmpere. The target angle is
-   atan2(fy_j, fx_j) expressed in the azimuth's legal range; a direction in the illegal sector is replaced by
-   the nearer legal limit. If the desired force is below ``deadband`` * f_max the previous angle is kept:
-   at near-zero force the direction is noise and would make the azimuth chatter.
+   atan2(fy_j, fx_j) of the desired force, low-pass filtered with time constant ``direction_time``, expressed
+   in the azimuth's legal range; a direction in the illegal sector is replaced by the nearer legal limit.
+   Chattering: at near-zero force the direction of the demand is noise, and a demand that flips sign would
+   swing the azimuth back and forth. The filter averages such flips out (the target follows only a demand
+   sustained over ~direction_time), and if the filtered desired force of an azimuth is below
+   ``deadband`` * f_max its previous angle is kept, as long as the kept angle still produces tau to within
+   ``hold_tolerance`` * tau_max in every DOF. Such a deliberate hold is not reported as saturation, so the
+   DP integral keeps integrating: if the vessel stays off its setpoint the demand grows past the tolerance
+   and the azimuth turns (without this a small demand the kept angles cannot meet would stall the vessel).
 2. What is reachable now. The commanded angle moves from the previous commanded angle towards the target by at
    most alpha_rate_max * dt per call (the plant rate-limits too, but the controller must know what it
    commands). With the angles fixed, the forces f = [f1, f2, f3] are the exact solution of T(alpha) f = tau
    if it lies within the force limits, else the bounded weighted least-squares solution over the box of force
-   limits (three variables: all 27 patterns of lower bound / upper bound / free are tried, which is exact),
-   followed by the direction guard when a sign-preserving solution exists at these angles. tau_achieved =
-   T(alpha_cmd) f; the azimuth angles are the allocator's state (``state()``, ``set_state()``, ``reset()``).
+   limits (three variables: the 27 patterns of lower bound / upper bound / free are tried, most free first,
+   and the first that satisfies the KKT conditions of this convex problem is its exact minimiser), followed
+   by the direction guard when a sign-preserving solution exists at these angles. tau_achieved =
+   T(alpha_cmd) f. The commanded angles and the filtered desired forces are the allocator's state
+   (``state()``, ``set_state()``, ``reset()``); give it the plant's actual angles at start-up.
 
 ``saturated`` is True when tau_achieved differs from tau by more than 1e-9 of tau_max in any DOF, which includes
-an azimuth still turning towards its target.
+an azimuth still turning towards its target, but not the deliberate hold at near-zero demand described above.
 """
 from __future__ import annotations
 
@@ -98,6 +107,12 @@ class AllocationSettings:
     """Share of the uniformly scaled demand s |tau_i| every DOF keeps in the demanded direction; in [0, 1]."""
     deadband: float = 0.01
     """Clipper: desired azimuth force below deadband * f_max keeps the previous angle; in [0, 1)."""
+    hold_tolerance: float = 1e-3
+    """Clipper: a kept angle is accepted while the force error it causes is below hold_tolerance * tau_max in
+    every DOF; such a deliberate hold is not reported as saturation; in [0, 1)."""
+    direction_time: float = 5.0
+    """Clipper: time constant (s) of the low-pass filter on each azimuth's desired force vector, whose
+    direction sets the target angle; 0 = unfiltered; >= 0."""
     max_iterations: int = 400
     """Iteration limit of the projected-gradient solver; >= 1."""
     tolerance: float = 1e-10
@@ -112,6 +127,10 @@ class AllocationSettings:
             raise ControllerError(f"AllocationSettings.sign_floor must be in [0, 1], got {self.sign_floor!r}")
         if not 0.0 <= self.deadband < 1.0:
             raise ControllerError(f"AllocationSettings.deadband must be in [0, 1), got {self.deadband!r}")
+        if not 0.0 <= self.hold_tolerance < 1.0:
+            raise ControllerError(f"AllocationSettings.hold_tolerance must be in [0, 1), got {self.hold_tolerance!r}")
+        if not (math.isfinite(self.direction_time) and self.direction_time >= 0.0):
+            raise ControllerError(f"AllocationSettings.direction_time must be >= 0 s, got {self.direction_time!r}")
         if int(self.max_iterations) < 1:
             raise ControllerError(f"AllocationSettings.max_iterations must be >= 1, got {self.max_iterations!r}")
         if not self.tolerance > 0.0:
@@ -159,29 +178,48 @@ def _check_tau(tau) -> np.ndarray:
     return t
 
 
-def _fista(H: np.ndarray, g: np.ndarray, lip: float, project: Callable[[np.ndarray], np.ndarray],
+def _fista(H: np.ndarray, g: np.ndarray, lip: float, project: Callable[[list], list],
            x0: np.ndarray, iterations: int, tol: float) -> np.ndarray:
     """min 0.5 x^T H x - g^T x over a convex set, by accelerated projected gradient with adaptive restart.
 
-    ``project`` is the Euclidean projection onto the set; ``lip`` >= the largest eigenvalue of H.
+    ``project`` is the Euclidean projection onto the set (on a list of floats); ``lip`` >= the largest
+    eigenvalue of H. Plain floats: the problems have 4-5 variables and numpy's per-call overhead dominates.
     """
-    x = project(x0)
-    y = x.copy()
+    n = len(x0)
+    Hl = [[float(v) / lip for v in row] for row in H]
+    gl = [float(v) / lip for v in g]
+    rng = range(n)
+    x = project([float(v) for v in x0])
+    y = list(x)
     t = 1.0
+    tol2 = tol * tol
     for _ in range(iterations):
-        x_new = project(y - (H @ y - g) / lip)
-        step = x_new - x
-        if float(step @ step) < tol * tol:
-            return x_new
-        if float((y - x_new) @ step) > 0.0:  # gradient restart (O'Donoghue and Candes 2015)
+        z = [y[i] - (sum(Hl[i][j] * y[j] for j in rng) - gl[i]) for i in rng]
+        x_new = project(z)
+        step = [x_new[i] - x[i] for i in rng]
+        if sum(d * d for d in step) < tol2:
+            return np.array(x_new)
+        if sum((y[i] - x_new[i]) * step[i] for i in rng) > 0.0:  # gradient restart (O'Donoghue, Candes 2015)
             t = 1.0
-            y = x_new.copy()
+            y = list(x_new)
         else:
             t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-            y = x_new + ((t - 1.0) / t_new) * step
+            c = (t - 1.0) / t_new
+            y = [x_new[i] + c * step[i] for i in rng]
             t = t_new
         x = x_new
-    return x
+    return np.array(x)
+
+
+def _unit_discs(x: list) -> list:
+    """Project pairs (x0, x1), (x2, x3) onto the unit disc; further entries unchanged."""
+    out = list(x)
+    for j in (0, 2):
+        n = math.hypot(out[j], out[j + 1])
+        if n > 1.0:
+            out[j] /= n
+            out[j + 1] /= n
+    return out
 
 
 def _guard_mix(tau: np.ndarray, tau_p: np.ndarray, tau_s: np.ndarray, floor: float) -> float:
@@ -224,12 +262,15 @@ class MilliAmpereAllocator(Allocator):
         settings: allocation tuning.
     """
 
+    _NAMES = ("fx1", "fy1", "fx2", "fy2")
+    """Order of the force vector f (columns of params.B)."""
+
     def __init__(self, params, settings: AllocationSettings | None = None):
         self.settings = settings or AllocationSettings()
         self.command_names = tuple(params.commands)
-        if len(self.command_names) != 4:
+        if set(self.command_names) != set(self._NAMES) or len(self.command_names) != 4:
             raise ControllerError(
-                f"milliAmpere allocation needs 4 commands (fx1, fy1, fx2, fy2), params give {self.command_names}"
+                f"milliAmpere allocation needs the commands fx1, fy1, fx2, fy2; params give {self.command_names}"
             )
         self.f_max = float(params.f_max)
         l1, l2 = (float(x) for x in params.thruster_x)
@@ -244,19 +285,11 @@ class MilliAmpereAllocator(Allocator):
         self._A_rhs = a.T * np.sqrt(w)[None, :]
         self._lip = float(np.linalg.eigvalsh(self._H)[-1])
 
-    @staticmethod
-    def _project_discs(x: np.ndarray) -> np.ndarray:
-        out = x.copy()
-        for j in (0, 2):
-            n = math.hypot(out[j], out[j + 1])
-            if n > 1.0:
-                out[j] /= n
-                out[j + 1] /= n
-        return out
-
-    def _result(self, f: np.ndarray, saturated: bool) -> AllocationResult:
-        cmds = {name: float(v) for name, v in zip(self.command_names, f)}
-        return AllocationResult(cmds, self.B @ f, saturated)
+    def _result(self, f: np.ndarray, tau: np.ndarray) -> AllocationResult:
+        values = dict(zip(self._NAMES, (float(v) for v in f)))
+        tau_a = self.B @ f
+        return AllocationResult({name: values[name] for name in self.command_names}, tau_a,
+                                bool(np.any(np.abs(tau_a - tau) > _SAT_TOL * self.tau_max)))
 
     def allocate(self, tau) -> AllocationResult:
         tau = _check_tau(tau)
@@ -276,24 +309,17 @@ class MilliAmpereAllocator(Allocator):
                 elif abs(fx2) > c2:
                     fx2 = math.copysign(c2, X)
                     fx1 = X - fx2
-                return self._result(np.array([fx1, fy1, fx2, fy2]), False)
+                return self._result(np.array([fx1, fy1, fx2, fy2]), tau)
         u0 = np.array([0.5 * X, fy1, 0.5 * X, fy2])
         n0 = max(math.hypot(u0[0], u0[1]), math.hypot(u0[2], u0[3]))
         s = min(1.0, fmax / n0) if n0 > 0.0 else 1.0
         x_s = s * u0 / fmax
         g = self._A_rhs @ tau
         st = self.settings
-        x_p = _fista(self._H, g, self._lip, self._project_discs, x_s, int(st.max_iterations), st.tolerance)
+        x_p = _fista(self._H, g, self._lip, _unit_discs, x_s, int(st.max_iterations), st.tolerance)
         tau_p = self.B @ (fmax * x_p)
         mu = _guard_mix(tau, tau_p, s * tau, st.sign_floor)
-        x = self._project_discs(x_p + mu * (x_s - x_p))
-        f = fmax * x
-        tau_a = self.B @ f
-        return AllocationResult(
-            {name: float(v) for name, v in zip(self.command_names, f)},
-            tau_a,
-            bool(np.any(np.abs(tau_a - tau) > _SAT_TOL * self.tau_max)),
-        )
+        return self._result(fmax * np.array(_unit_discs((x_p + mu * (x_s - x_p)).tolist())), tau)
 
 
 def legal_angle(direction: float, alpha_min: float, alpha_max: float) -> tuple[float, bool]:
@@ -372,8 +398,9 @@ class ClipperAllocator(Allocator):
         self._box_lo = np.array([0.0, 0.0, self.f_min[2]])
         self._box_hi = self.f_max.copy()
         self._patterns = sorted(itertools.product((0, 1, 2), repeat=3), key=lambda p: -p.count(2))
+        self._gain = self.dt / (self.settings.direction_time + self.dt)
         self._alpha0 = self._check_alpha(alpha0)
-        self._alpha = self._alpha0.copy()
+        self.reset()
 
     # -- state ---------------------------------------------------------------------------------------------
     def _check_alpha(self, alpha) -> np.ndarray:
@@ -395,24 +422,29 @@ class ClipperAllocator(Allocator):
         return self._alpha.copy()
 
     def state(self) -> dict:
-        return {"alpha": [float(a) for a in self._alpha]}
+        """``alpha``: commanded angles (rad); ``direction``: filtered desired forces [fx1, fy1, fx2, fy2] (N)."""
+        return {"alpha": [float(a) for a in self._alpha], "direction": [float(d) for d in self._dir]}
 
     def set_state(self, state: dict) -> None:
+        """Restore ``state()``; ``alpha`` is required (e.g. the plant's actual angles), ``direction`` optional."""
         if not isinstance(state, dict) or "alpha" not in state:
             raise ControllerError(f"ClipperAllocator.set_state needs a dict with key 'alpha', got {state!r}")
-        self._alpha = self._check_alpha(state["alpha"])
+        alpha = self._check_alpha(state["alpha"])
+        if "direction" in state:
+            d = np.array(state["direction"], dtype=float).reshape(-1)
+            if d.shape != (4,) or not np.all(np.isfinite(d)):
+                raise ControllerError(f"ClipperAllocator.set_state: direction must be 4 finite numbers (N), "
+                                      f"got {state['direction']!r}")
+            self._dir = d
+        self._alpha = alpha
 
     def reset(self) -> None:
         self._alpha = self._alpha0.copy()
+        self._dir = np.zeros(4)
 
     # -- allocation ----------------------------------------------------------------------------------------
-    def _project_relaxed(self, x: np.ndarray) -> np.ndarray:
-        out = x.copy()
-        for j in (0, 2):
-            n = math.hypot(out[j], out[j + 1])
-            if n > 1.0:
-                out[j] /= n
-                out[j + 1] /= n
+    def _project_relaxed(self, x: list) -> list:
+        out = _unit_discs(x)
         out[4] = min(max(out[4], self._tunnel_lo), 1.0)
         return out
 
@@ -437,16 +469,19 @@ class ClipperAllocator(Allocator):
         elif x0[4] < self._tunnel_lo:
             s = min(s, self._tunnel_lo / x0[4])
         st = self.settings
-        x = _fista(self._H, self._A_rhs @ tau, self._lip, self._project_relaxed, s * x0,
-                   int(st.max_iterations), st.tolerance)
-        return x * self._scale
+        x_s = s * x0
+        x_p = _fista(self._H, self._A_rhs @ tau, self._lip, self._project_relaxed, x_s,
+                     int(st.max_iterations), st.tolerance)
+        mu = _guard_mix(tau, self.B_e @ (x_p * self._scale), s * tau, st.sign_floor)
+        return np.array(self._project_relaxed((x_p + mu * (x_s - x_p)).tolist())) * self._scale
 
-    def _box_lsq(self, T: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    def _box_lsq(self, T: np.ndarray, tau: np.ndarray, f_unc: np.ndarray | None) -> np.ndarray:
         """Stage 2: min ||T f - tau||_W over lo <= f <= hi (N), exact.
 
-        The bound patterns (each force at its lower bound, upper bound or free) are tried, most free first; the
-        first candidate that satisfies the KKT conditions of this convex problem is its minimiser. Plain floats:
-        the problem is 3 x 3 and this runs every sample.
+        The bound patterns (each force at its lower bound, upper bound or free) are tried, most free first,
+        after the pattern of the clipped unconstrained solution ``f_unc`` (the usual answer); the first
+        candidate that satisfies the KKT conditions of this convex problem is its minimiser. Plain floats:
+        the problem is 3 x 3 and numpy's per-call overhead would dominate.
         """
         sw = np.sqrt(self._w)
         scale = self._box_hi
@@ -459,7 +494,12 @@ class ClipperAllocator(Allocator):
         gtol = 1e-9 * (max(abs(c) for c in g) + hmax)
         eps = 1e-12 * hmax
         best, best_cost = None, math.inf
-        for pat in self._patterns:
+        patterns = self._patterns
+        if f_unc is not None:
+            guess = tuple(0 if f_unc[i] < self._box_lo[i] else 1 if f_unc[i] > self._box_hi[i] else 2
+                          for i in range(3))
+            patterns = [guess] + patterns
+        for pat in patterns:
             x = [lo[i] if pat[i] == 0 else hi[i] for i in range(3)]
             free = [i for i in range(3) if pat[i] == 2]
             if free:
@@ -477,52 +517,78 @@ class ClipperAllocator(Allocator):
                 best, best_cost = x, cost
         return np.array(best) * scale
 
-    def _forces(self, T: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Stage 2: forces for fixed angles; exact if possible, else bounded least squares plus direction guard."""
+    def _forces(self, T: np.ndarray, tau: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Stage 2: forces (N) for the fixed angles ``alpha``; exact if possible, else bounded least squares
+        plus the direction guard. ``u`` are the stage-1 desired forces."""
         lo, hi = self._box_lo, self._box_hi
+        f = None
         if abs(np.linalg.det(T)) > 1e-9 * abs(self.lx[2]):
             f = np.linalg.solve(T, tau)
             if np.all(f >= lo - 1e-9 * hi) and np.all(f <= hi * (1.0 + 1e-12)):
                 return np.clip(f, lo, hi)
-        f_p = self._box_lsq(T, tau)
-        # Direction guard: a sign-preserving point s f_dir exists at these angles if T f_dir = tau is solvable
-        # with the azimuth forces >= 0.
+        f_p = self._box_lsq(T, tau, f)
+        anchor = self._sign_anchor(T, tau, alpha, u)
+        if anchor is None:
+            return f_p
+        mu = _guard_mix(tau, T @ f_p, T @ anchor, self.settings.sign_floor)
+        return np.clip(f_p + mu * (anchor - f_p), lo, hi)
+
+    def _sign_anchor(self, T: np.ndarray, tau: np.ndarray, alpha: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+        """Feasible forces at these angles whose tau has the demanded sign in every demanded DOF, or None.
+
+        First choice: s f_dir with T f_dir = tau (the uniformly scaled demand), if the azimuth forces are >= 0.
+        Else the stage-1 forces (sign-preserving by their own guard) projected onto the commanded directions,
+        which is valid once the azimuths point where stage 1 wants them.
+        """
+        lo, hi = self._box_lo, self._box_hi
         f_dir = np.linalg.lstsq(T, tau, rcond=1e-12)[0]
-        if not np.allclose(T @ f_dir, tau, rtol=0.0, atol=1e-9 * float(np.max(self.tau_max))):
-            return f_p
-        if f_dir[0] < 0.0 or f_dir[1] < 0.0:
-            return f_p
-        s = 1.0
-        for i in range(3):
-            if f_dir[i] > hi[i]:
-                s = min(s, hi[i] / f_dir[i])
-            elif f_dir[i] < lo[i]:
-                s = min(s, lo[i] / f_dir[i])
-        tau_p = T @ f_p
-        mu = _guard_mix(tau, tau_p, s * tau, self.settings.sign_floor)
-        return np.clip(f_p + mu * (s * f_dir - f_p), lo, hi)
+        if (np.allclose(T @ f_dir, tau, rtol=0.0, atol=1e-9 * float(np.max(self.tau_max)))
+                and f_dir[0] >= 0.0 and f_dir[1] >= 0.0):
+            s = 1.0
+            for i in range(3):
+                if f_dir[i] > hi[i]:
+                    s = min(s, hi[i] / f_dir[i])
+                elif f_dir[i] < lo[i]:
+                    s = min(s, lo[i] / f_dir[i])
+            return s * f_dir
+        f_g = np.array([u[0] * math.cos(alpha[0]) + u[1] * math.sin(alpha[0]),
+                        u[2] * math.cos(alpha[1]) + u[3] * math.sin(alpha[1]), u[4]])
+        f_g = np.clip(f_g, lo, hi)
+        t_g = T @ f_g
+        if all(tau[i] == 0.0 or tau[i] * t_g[i] > 0.0 for i in range(3)):
+            return f_g
+        return None
 
     def allocate(self, tau) -> AllocationResult:
         tau = _check_tau(tau)
         u = self._desired_forces(tau)
-        alpha_cmd = np.empty(2)
+        self._dir = self._dir + self._gain * (u[:4] - self._dir)
+        prev = self._alpha
+        moving = np.empty(2)
+        small = np.zeros(2, dtype=bool)
         for j in range(2):
-            fx, fy = u[2 * j], u[2 * j + 1]
-            prev = float(self._alpha[j])
-            if math.hypot(fx, fy) < self.settings.deadband * self.f_max[j]:
-                target = prev
-            else:
-                target, _ = legal_angle(math.atan2(fy, fx), float(self.alpha_min[j]), float(self.alpha_max[j]))
-            alpha_cmd[j] = prev + min(max(target - prev, -self.dalpha), self.dalpha)
-        alpha_cmd = np.clip(alpha_cmd, self.alpha_min, self.alpha_max)
-        T = self.params.T(float(alpha_cmd[0]), float(alpha_cmd[1]))
-        f = self._forces(T, tau)
-        self._alpha = alpha_cmd
+            fx, fy = self._dir[2 * j], self._dir[2 * j + 1]
+            small[j] = math.hypot(fx, fy) < self.settings.deadband * self.f_max[j]
+            target, _ = legal_angle(math.atan2(fy, fx), float(self.alpha_min[j]), float(self.alpha_max[j]))
+            moving[j] = prev[j] + min(max(target - prev[j], -self.dalpha), self.dalpha)
+        moving = np.clip(moving, self.alpha_min, self.alpha_max)
+        if small.any():
+            hold = np.where(small, prev, moving)
+            T = self.params.T(float(hold[0]), float(hold[1]))
+            f = self._forces(T, tau, hold, u)
+            tau_a = T @ f
+            if np.all(np.abs(tau_a - tau) <= self.settings.hold_tolerance * self.tau_max):
+                return self._result(f, hold, tau_a, False)
+        T = self.params.T(float(moving[0]), float(moving[1]))
+        f = self._forces(T, tau, moving, u)
         tau_a = T @ f
+        return self._result(f, moving, tau_a, bool(np.any(np.abs(tau_a - tau) > _SAT_TOL * self.tau_max)))
+
+    def _result(self, f: np.ndarray, alpha: np.ndarray, tau_a: np.ndarray, saturated: bool) -> AllocationResult:
+        self._alpha = alpha
         values = {"f1": float(f[0]), "f2": float(f[1]), "f3": float(f[2]),
-                  "alpha1": float(alpha_cmd[0]), "alpha2": float(alpha_cmd[1])}
-        cmds = {name: values[name] for name in self.command_names}
-        return AllocationResult(cmds, tau_a, bool(np.any(np.abs(tau_a - tau) > _SAT_TOL * self.tau_max)))
+                  "alpha1": float(alpha[0]), "alpha2": float(alpha[1])}
+        return AllocationResult({name: values[name] for name in self.command_names}, tau_a, saturated)
 
 
 def make_allocator(params, dt: float = 0.1, settings: AllocationSettings | None = None, **kwargs) -> Allocator:

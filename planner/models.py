@@ -91,12 +91,15 @@ class PlanningModel:
         return ca.SX(0, 1), np.zeros(0), np.zeros(0)
 
     def tau(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Body forces tau (N, N, N m) for each interval: x (N, nx) interval start states, u (N, nu)."""
-        x, u = np.atleast_2d(x), np.atleast_2d(u)
-        return np.array(self.tau_fn.map(len(u))(x.T, u.T)).T.reshape(len(u), 3)
+        """Body forces tau (N, N, N m) on each interval, shape (N, 3), from the boundary states x (N+1, nx)
+        and the controls u (N, nu), evaluated at the interval midpoint state (x_k + x_{k+1}) / 2."""
+        x, u = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(u, float))
+        mid = 0.5 * (x[: len(u)] + x[1 : len(u) + 1])
+        return np.array(self.tau_fn.map(len(u))(mid.T, u.T)).T.reshape(len(u), 3)
 
     def commands(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """The plant's command inputs (``command_names``) for each interval, shape (N, ncmd)."""
+        """The plant's command inputs (``command_names``) on each interval, shape (N, ncmd), from the boundary
+        states x (N+1, nx) and the controls u (N, nu)."""
         raise NotImplementedError
 
     def xdot(self, x, u) -> np.ndarray:
@@ -251,10 +254,15 @@ class NorthernClipperModel(PlanningModel):
         return ca.vertcat(eta_dot, nu_dot, u[3:5])
 
     def commands(self, x, u):
-        """Plant commands [f1, f2, f3, alpha1, alpha2]: planned forces (N) and the planned azimuth angle
-        states (rad) at the start of each interval."""
+        """Plant commands [f1, f2, f3, alpha1, alpha2]: the planned forces (N) of interval k and the planned
+        azimuth angle states (rad) at its end, t_{k+1}.
+
+        The plant turns its azimuths toward the commanded angle at up to alpha_rate_max, and the plan moves
+        them at |alpha_dot| <= alpha_rate_max, so commanding the end angle gets there within the interval;
+        commanding alpha(t_k) would lag the plan by one interval (10 s for the thesis's Clipper grid).
+        """
         x, u = np.atleast_2d(np.asarray(x, float)), np.atleast_2d(np.asarray(u, float))
-        return np.hstack([u[:, 0:3], x[: len(u), 6:8]])
+        return np.hstack([u[:, 0:3], x[1 : len(u) + 1, 6:8]])
 
 
 def planning_model(vessel: str | MilliAmpereParams | NorthernClipperParams, **kwargs) -> PlanningModel:

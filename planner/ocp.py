@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Protocol
 
@@ -67,6 +67,7 @@ __all__ = [
     "line_guess",
     "hold_guess",
     "initial_guess_from_path",
+    "guess_from_trajectory",
     "shift",
     "hold_plan",
 ]
@@ -332,16 +333,20 @@ class Ellipse:
 class HalfSpaceConstraint:
     """Hull vertices inside a convex polygon (eq. 3.2.23/3.2.25): A (R1(psi) v_i + p) - b - s <= 0.
 
-    Parameters: ``max_rows`` unit-normal rows [a_x, a_y, b]; unused rows are 0 p <= 1. Keyword in
+    Parameters: ``max_rows`` unit-normal rows [a_x, a_y, b]; unused rows are 0 p <= 1, i.e. -1 - s <= 0,
+    strictly inactive. ``margin`` (m) moves every real edge inward (b - margin). Keyword in
     ``DockingOCP.solve``: ``polygon``. ``None`` means no polygon (all rows padding).
     """
 
     key = "polygon"
 
-    def __init__(self, max_rows: int = 16):
+    def __init__(self, max_rows: int = 16, margin: float = 0.0):
         if int(max_rows) < 1:
             raise PlannerConfigError(f"HalfSpaceConstraint.max_rows must be >= 1, got {max_rows}")
+        if not (margin >= 0 and math.isfinite(margin)):
+            raise PlannerConfigError(f"HalfSpaceConstraint.margin must be >= 0 m, got {margin}")
         self.max_rows = int(max_rows)
+        self.margin = float(margin)
         self.n_params = 3 * self.max_rows
 
     def pack(self, polygon) -> np.ndarray:
@@ -353,7 +358,7 @@ class HalfSpaceConstraint:
                 raise PlannerConfigError(f"polygon has {len(bp)} half-spaces but the OCP was built for "
                                          f"{self.max_rows}; build it with OCPSettings(max_halfspaces="
                                          f"{len(bp)}) or simplify the polygon")
-            A[: len(bp)], b[: len(bp)] = Ap, bp
+            A[: len(bp)], b[: len(bp)] = Ap, bp - self.margin
         return np.concatenate([A[:, 0], A[:, 1], b])
 
     def expr(self, points: ca.SX, p: ca.SX, s: ca.SX) -> ca.SX:
@@ -365,15 +370,19 @@ class HalfSpaceConstraint:
         return ca.vec(g)
 
     def __repr__(self) -> str:
-        return f"HalfSpaceConstraint(max_rows={self.max_rows})"
+        return f"HalfSpaceConstraint(max_rows={self.max_rows}, margin={self.margin})"
 
 
 class EllipseConstraint:
     """Hull vertices outside elliptic obstacles (eq. 3.2.21/3.2.34f), optionally rotated:
-    active_e (-log(((d_x)/x_a)^2 + ((d_y)/y_a)^2 + eps) + log(1 + eps)) - s <= 0, d = R(-angle)(v_i - o_e).
+    -log(((d_x)/x_a)^2 + ((d_y)/y_a)^2 + eps) + log(1 + eps) - s <= 0, d = R(-angle)(v_i - o_e).
 
-    Parameters per ellipse: [o_x, o_y, x_a, y_a, angle, active]; unused slots have active = 0.
-    Keyword in ``DockingOCP.solve``: ``ellipses`` (a sequence of ``Ellipse`` or (x, y, a, b[, angle])).
+    Parameters per ellipse: [o_x, o_y, x_a, y_a, angle, active]; unused slots have active = 0 and give the
+    strictly inactive row -1 - s <= 0. The left side is dimensionless (log scale), so this slack is not in
+    metres and saturates inside the ellipse (at -log(eps)): a linear penalty cannot make a deep violation
+    expensive, which is why ``OCPSettings.ellipse_slack`` is off (s fixed at 0) by default.
+    Keyword in ``DockingOCP.solve``: ``ellipses`` (a sequence of ``Ellipse``, ``planner.method_b.Ellipse`` or
+    (x, y, a, b[, angle])).
     """
 
     key = "ellipses"
@@ -394,12 +403,15 @@ class EllipseConstraint:
             raise PlannerConfigError(f"{len(items)} ellipses but the OCP was built for {self.max_count}; build "
                                      f"it with OCPSettings(max_ellipses={len(items)})")
         for i, e in enumerate(items):
-            if not isinstance(e, Ellipse):
+            if hasattr(e, "center") and hasattr(e, "semi_axes"):  # planner.method_b.Ellipse
+                e = Ellipse(float(e.center[0]), float(e.center[1]), float(e.semi_axes[0]),
+                            float(e.semi_axes[1]), float(getattr(e, "angle", 0.0)))
+            elif not isinstance(e, Ellipse):
                 try:
                     e = Ellipse(*[float(v) for v in e])
-                except TypeError as exc:
-                    raise PlannerConfigError(f"ellipse {i} must be an Ellipse or (x, y, a, b[, angle]), "
-                                             f"got {e!r}") from exc
+                except (TypeError, ValueError) as exc:
+                    raise PlannerConfigError(f"ellipse {i} must be an Ellipse, a planner.method_b.Ellipse or "
+                                             f"(x, y, a, b[, angle]), got {e!r}") from exc
             out[i] = [e.x, e.y, e.a, e.b, e.angle, 1.0]
         return out.T.ravel()
 
@@ -412,7 +424,9 @@ class EllipseConstraint:
             for i in range(points.shape[1]):
                 dx, dy = points[0, i] - ox[e], points[1, i] - oy[e]
                 ex, ey = (c * dx + sn * dy) / xa[e], (-sn * dx + c * dy) / ya[e]
-                rows.append(act[e] * (-ca.log(ex**2 + ey**2 + self.eps) + math.log(1 + self.eps)) - s)
+                # Padding (active = 0) gives -1 - s <= 0: strictly inactive, so it never duplicates s >= 0.
+                h_e = -ca.log(ex**2 + ey**2 + self.eps) + math.log(1 + self.eps)
+                rows.append(act[e] * h_e - (1 - act[e]) - s)
         return ca.vertcat(*rows)
 
     def __repr__(self) -> str:
@@ -426,8 +440,7 @@ class EllipseConstraint:
 
 @dataclass(frozen=True)
 class OCPSettings:
-    """How the OCP is transcribed and solved. Changing any field needs a new ``DockingOCP``, except
-    ``slack``, ``slack_max``, which act through variable bounds at solve time."""
+    """How the OCP is transcribed and solved (fixed when a ``DockingOCP`` is built)."""
 
     horizon_s: float = 120.0
     """Horizon T (s)."""
@@ -438,7 +451,11 @@ class OCPSettings:
     scheme: str = "legendre"
     """Collocation points: 'legendre' or 'radau'."""
     max_halfspaces: int = 16
-    """Rows of the polygon parameter; a polygon with more edges raises PlannerConfigError."""
+    """Rows of the polygon parameter; a polygon with more edges raises PlannerConfigError. Padding rows cost
+    as much as real ones (IPOPT, milliAmpere N=60: ~2.5x the solve time at 16 rows vs 4)."""
+    margin_m: float = 0.0
+    """Inward offset of every polygon edge (m), e.g. to absorb the hull's excursion between the constrained
+    points (measured up to ~1.3 mm when turning in a corner)."""
     max_ellipses: int = 0
     """Ellipse slots (0: no ellipse constraint in the NLP; method B sets this)."""
     ellipse_eps: float = 1e-3
@@ -446,7 +463,12 @@ class OCPSettings:
     spatial_at_collocation: bool = False
     """Also enforce the spatial constraints at the collocation points (d times more rows)."""
     slack: bool = True
-    """Soft spatial constraints (slack >= 0, penalised linearly). False makes them hard (slack fixed at 0)."""
+    """Soft polygon constraints (slack >= 0 in metres, penalised linearly, eq. 3.2.26e-f). False makes them
+    hard (slack fixed at 0)."""
+    ellipse_slack: bool = False
+    """Soft ellipse constraints (slack on the log-scale left side of eq. 3.2.21/3.2.34f). Hard by default:
+    the log saturates inside an ellipse, so with a guess through an obstacle a soft plan can "succeed" through
+    it (measured: slack 1.7, vertices well inside); hard, such a problem converges around it or fails."""
     slack_max: float = math.inf
     """Upper bound on each slack (m)."""
     solver: str = "ipopt"
@@ -483,6 +505,8 @@ class OCPSettings:
             raise PlannerConfigError(f"OCPSettings.slack_max must be >= 0 (m), got {self.slack_max}")
         if not (self.tol > 0 and self.max_cpu_time_s > 0 and self.ellipse_eps > 0):
             raise PlannerConfigError("OCPSettings.tol, max_cpu_time_s and ellipse_eps must be > 0")
+        if not (self.margin_m >= 0 and math.isfinite(self.margin_m)):
+            raise PlannerConfigError(f"OCPSettings.margin_m must be >= 0 m, got {self.margin_m}")
 
 
 @dataclass(frozen=True)
@@ -515,9 +539,11 @@ class OCPResult:
     u: np.ndarray
     """Piecewise-constant controls, shape (N, nu)."""
     tau: np.ndarray
-    """Body forces [X, Y, N] on each interval (N, N, N m), shape (N, 3) (clipper: T(alpha(t_k)) f_k)."""
+    """Body forces [X, Y, N] on each interval (N, N, N m), shape (N, 3) (Clipper: T(alpha) f_k at the interval
+    midpoint, where alpha is exactly linear in time)."""
     commands: np.ndarray
-    """Plant commands (``command_names``) on each interval, shape (N, ncmd)."""
+    """Plant commands (``command_names``) on each interval, shape (N, ncmd) (Clipper: f_k and the planned
+    azimuth angles at t_{k+1}; see ``NorthernClipperModel.commands``)."""
     command_names: tuple[str, ...]
     slack_max: float
     """Largest slack (m): how far the plan violates a spatial constraint at the constrained points."""
@@ -699,6 +725,25 @@ def initial_guess_from_path(model: PlanningModel, waypoints, horizon_s: float, i
     return _pose_trajectory_guess(model, x0, times, pos, psi, body)
 
 
+def guess_from_trajectory(model: PlanningModel, t, eta, nu, *, x0=None) -> InitialGuess:
+    """An ``InitialGuess`` from a pose/velocity trajectory on the OCP grid, e.g. ``planner.method_b.initial_guess``.
+
+    ``t`` (N+1,) s, ``eta`` (N+1, 3), ``nu`` (N+1, 3) body-frame velocities; the other states (the Clipper's
+    azimuth angles) are held at ``x0``'s (default zero), node 0 is ``x0`` if given, controls are zero.
+    """
+    t, eta, nu = np.asarray(t, float).ravel(), np.asarray(eta, float), np.asarray(nu, float)
+    n = len(t) - 1
+    if n < 1 or eta.shape != (n + 1, 3) or nu.shape != (n + 1, 3):
+        raise PlannerConfigError(f"guess_from_trajectory needs t (N+1,), eta (N+1, 3) and nu (N+1, 3), got "
+                                 f"{t.shape}, {eta.shape}, {nu.shape}")
+    base = np.zeros(model.nx) if x0 is None else _check_x0(model, x0)
+    x = np.tile(base, (n + 1, 1))
+    x[:, 0:3], x[:, 3:6] = eta, nu
+    if x0 is not None:
+        x[0] = base
+    return InitialGuess(t=t, x=x, u=np.zeros((n, model.nu)))
+
+
 def shift(result: OCPResult, dt: float) -> InitialGuess:
     """Move a plan forward by ``dt`` seconds to warm-start the next replan (same grid).
 
@@ -739,24 +784,26 @@ def hold_plan(x0, horizon: float, N: int, model: PlanningModel | None = None, *,
     """
     x0 = np.asarray(x0, dtype=float).ravel()
     if model is not None:
-        names, nu = model.command_names, model.nu
-    elif x0.shape == (6,):
-        names, nu = ("fx1", "fy1", "fx2", "fy2"), 4
-    elif x0.shape == (8,):
-        names, nu = ("f1", "f2", "f3", "alpha1", "alpha2"), 5
-    else:
+        x0 = _check_x0(model, x0)
+    elif x0.size not in (6, 8):
         raise PlannerConfigError(f"hold_plan cannot tell the vessel from a state of length {x0.size}; pass "
                                  "model=...")
     if int(N) != N or N < 1 or not horizon > 0:
         raise PlannerConfigError(f"hold_plan needs N >= 1 and horizon > 0, got N={N}, horizon={horizon}")
-    x = np.tile(x0, (int(N) + 1, 1))
+    n = int(N)
+    x = np.tile(x0, (n + 1, 1))
     x[:, 3:6] = 0.0
-    u = np.zeros((int(N), nu))
-    cmd = np.zeros((int(N), len(names)))
-    if len(names) == 5:
-        cmd[:, 3:5] = x0[6:8]
-    return OCPResult(success=True, status=status, t=t0 + np.linspace(0.0, horizon, int(N) + 1), x=x, u=u,
-                     tau=np.zeros((int(N), 3)), commands=cmd, command_names=tuple(names), slack_max=0.0,
+    if model is not None:
+        names, u = model.command_names, np.zeros((n, model.nu))
+        cmd, tau = model.commands(x, u), model.tau(x, u)
+    else:
+        names = ("fx1", "fy1", "fx2", "fy2") if x0.size == 6 else ("f1", "f2", "f3", "alpha1", "alpha2")
+        u = np.zeros((n, 4 if x0.size == 6 else 5))
+        cmd, tau = np.zeros((n, len(names))), np.zeros((n, 3))
+        if x0.size == 8:
+            cmd[:, 3:5] = x0[6:8]
+    return OCPResult(success=True, status=status, t=t0 + np.linspace(0.0, horizon, n + 1), x=x, u=u,
+                     tau=tau, commands=cmd, command_names=tuple(names), slack_max=0.0,
                      objective=0.0, solve_time_s=0.0, iterations=0, linear_solver="none", solver="hold",
                      goal=x0[0:3].copy())
 
@@ -786,7 +833,7 @@ class DockingOCP:
         self.settings = settings if settings is not None else OCPSettings()
         self.objective = objective if objective is not None else default_objective(model)
         if spatial is None:
-            spatial = [HalfSpaceConstraint(self.settings.max_halfspaces)]
+            spatial = [HalfSpaceConstraint(self.settings.max_halfspaces, self.settings.margin_m)]
             if self.settings.max_ellipses > 0:
                 spatial.append(EllipseConstraint(self.settings.max_ellipses, self.settings.ellipse_eps))
         self.spatial = tuple(spatial)
@@ -811,7 +858,6 @@ class DockingOCP:
         wts = ca.SX.sym("w", self.objective.n_weights)
         sp_params = [ca.SX.sym(f"p_{c.key}", c.n_params) for c in self.spatial]
         p = ca.vertcat(goal, wts, *sp_params)
-        self._p_sizes = (3, self.objective.n_weights, *[c.n_params for c in self.spatial])
 
         hull = ca.DM(m.hull.T)
 
@@ -823,18 +869,17 @@ class DockingOCP:
             pts = vertices(x)
             return [c.expr(pts, sp_params[i], s[i]) for i, c in enumerate(self.spatial)]
 
-        w, lbw, ubw, kind = [], [], [], []
+        w, lbw, ubw = [], [], []
         g, lbg, ubg, eq = [], [], [], []
         J = 0
         k_s = self.objective.slack_weight(wts)
         offset = 0
 
-        def add_var(sym, lb, ub, tag):
+        def add_var(sym, lb, ub):
             nonlocal offset
             w.append(sym)
             lbw.append(np.asarray(lb, float))
             ubw.append(np.asarray(ub, float))
-            kind.append(tag)
             idx = np.arange(offset, offset + sym.shape[0])
             offset += sym.shape[0]
             return idx
@@ -852,16 +897,16 @@ class DockingOCP:
         u_lb_s, u_ub_s = m.u_lb / m.u_scale, m.u_ub / m.u_scale
         ix, iu, ixc, islack = [], [], [], []
         Xk = ca.SX.sym("x_0", nx)
-        ix.append(add_var(Xk, x_lb_s, x_ub_s, "x"))
+        ix.append(add_var(Xk, x_lb_s, x_ub_s))
         for k in range(N):
             Uk = ca.SX.sym(f"u_{k}", nu)
-            iu.append(add_var(Uk, u_lb_s, u_ub_s, "u"))
+            iu.append(add_var(Uk, u_lb_s, u_ub_s))
             Xc = [ca.SX.sym(f"xc_{k}_{j}", nx) for j in range(1, d + 1)]
-            ixc.append(np.stack([add_var(xc, x_lb_s, x_ub_s, "xc") for xc in Xc]))
+            ixc.append(np.stack([add_var(xc, x_lb_s, x_ub_s) for xc in Xc]))
             Sk = None
             if k > 0 or st.spatial_at_collocation:
                 Sk = ca.SX.sym(f"s_{k}", ns)
-                islack.append(add_var(Sk, np.zeros(ns), np.full(ns, np.inf), "s"))
+                islack.append(add_var(Sk, np.zeros(ns), np.full(ns, np.inf)))
             Xn = ca.SX.sym(f"x_{k + 1}", nx)
             nodes = [Xk, *Xc]
             # Continuity (2.4.4d) first: fatrop needs x_{k+1} - F(x_k, u_k) with unit coefficient.
@@ -882,16 +927,16 @@ class DockingOCP:
                         add_con(row, -np.inf, 0.0)
                 J += self.h * k_s * ca.sum1(Sk)
             Xk = Xn
-            ix.append(add_var(Xn, x_lb_s, x_ub_s, "x"))
+            ix.append(add_var(Xn, x_lb_s, x_ub_s))
         SN = ca.SX.sym(f"s_{N}", ns)
-        islack.append(add_var(SN, np.zeros(ns), np.full(ns, np.inf), "s"))
+        islack.append(add_var(SN, np.zeros(ns), np.full(ns, np.inf)))
         for row in spatial_rows(Xk * xs, [SN[i] for i in range(ns)]):
             add_con(row, -np.inf, 0.0)
         J += self.h * k_s * ca.sum1(SN)
 
         self._ix, self._iu = np.stack(ix), np.stack(iu)
         self._ixc = np.stack(ixc)  # (N, d, nx)
-        self._islack = np.concatenate(islack) if islack else np.zeros(0, int)
+        self._islack = np.stack(islack)  # (stages with slack, pieces)
         self._lbw, self._ubw = np.concatenate(lbw), np.concatenate(ubw)
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.n_variables, self.n_constraints = offset, len(self._lbg)
@@ -992,7 +1037,9 @@ class DockingOCP:
         p = self.parameters(goal, weights, **spatial)
         lbw, ubw = self._lbw.copy(), self._ubw.copy()
         lbw[self._ix[0]] = ubw[self._ix[0]] = x0 / m.x_scale
-        ubw[self._islack] = st.slack_max if st.slack else 0.0
+        for i, piece in enumerate(self.spatial):
+            soft = st.ellipse_slack if isinstance(piece, EllipseConstraint) else st.slack
+            ubw[self._islack[:, i]] = st.slack_max if soft else 0.0
         if warm_start is None:
             hs = None
             if "polygon" in spatial:
@@ -1004,14 +1051,22 @@ class DockingOCP:
         try:
             sol = self._solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=self._lbg, ubg=self._ubg)
             stats = self._solver.stats()
-            wopt = np.array(sol["x"]).ravel()
+            # IPOPT may end a hair outside the bounds (bound_relax_factor); the plan must honour them.
+            wopt = np.clip(np.array(sol["x"]).ravel(), lbw, ubw)
             f = float(sol["f"])
-            success, status = bool(stats.get("success", False)), str(stats.get("return_status", "unknown"))
+            success, status = bool(stats.get("success", False)), self._status(stats)
         except RuntimeError as exc:  # an evaluation error inside the solver: report it like any failure
             stats, wopt, f = {}, w0, math.nan
             success, status = False, f"solver_exception: {exc}"
         elapsed = time.perf_counter() - t_start
         return self._result(wopt, f, success, status, stats, elapsed, goal, t0)
+
+    def _status(self, stats: dict) -> str:
+        if self.settings.solver == "ipopt":
+            return str(stats.get("return_status", "unknown"))
+        if stats.get("success", False):
+            return "Solve_Succeeded"
+        return f"{stats.get('unified_return_status', 'unknown')} (fatrop return flag {stats.get('return_status')})"
 
     def _result(self, wopt, f, success, status, stats, elapsed, goal, t0) -> OCPResult:
         m = self.model
@@ -1025,8 +1080,8 @@ class DockingOCP:
             t=t0 + self.times,
             x=x,
             u=u,
-            tau=m.tau(x[:-1], u),
-            commands=m.commands(x[:-1], u),
+            tau=m.tau(x, u),
+            commands=m.commands(x, u),
             command_names=m.command_names,
             slack_max=float(np.max(slack, initial=0.0)),
             objective=f,

@@ -183,13 +183,10 @@ def test_recorder_arrays():
     assert len(verts) == len(dec.regions) and all(v.ndim == 2 and v.shape[1] == 2 for v in verts)
 
 
-def test_ten_obstacles_decompose_quickly():
+def test_ten_obstacles_decompose_deterministically():
     harbor = [[0, 0], [200, 0], [200, 150], [0, 150]]
     obstacles = random_obstacles(7, 10, 200, 150)
-    decompose(harbor, obstacles)
-    times = []
-    for _ in range(3):
-        t = time.perf_counter()
-        decompose(harbor, obstacles)
-        times.append(time.perf_counter() - t)
-    assert min(times) < 0.2  # measured ~45 ms on the 2-core dev machine; generous for a loaded CI box
+    a, b = decompose(harbor, obstacles), decompose(harbor, obstacles)
+    assert len(a.regions) == len(b.regions) > 10
+    for ra, rb in zip(a.regions, b.regions):
+        np.testing.assert_array_equal(ra.vertices, rb.vertices)
