@@ -113,9 +113,9 @@ class AllocationSettings:
     direction_time: float = 5.0
     """Clipper: time constant (s) of the low-pass filter on each azimuth's desired force vector, whose
     direction sets the target angle; 0 = unfiltered; >= 0."""
-    max_iterations: int = 400
+    max_iterations: int = 300
     """Iteration limit of the projected-gradient solver; >= 1."""
-    tolerance: float = 1e-10
+    tolerance: float = 1e-7
     """Stop when the projected-gradient step is below this (units of f_max); > 0."""
 
     def __post_init__(self):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import queue
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import rerun as rr
@@ -20,7 +20,7 @@ from messages.participant import Participant, ParticipantArgs, join_run
 from messages.recording import ENTITY
 from messages.types import ThrusterCommand, VesselState
 
-from .dp import DPController, DPGains
+from .dp import DPController, default_gains
 from .reference import PoseReference
 
 __all__ = ["ControllerLoop", "main"]
@@ -49,12 +49,14 @@ class ControllerLoop:
     def __init__(self, p: Participant):
         self.p = p
         sc = p.scenario
-        self.params = load_vessel(sc.vessel.model)
+        params = load_vessel(sc.vessel.model)
+        tuning = {k: v for k, v in (("omega", sc.control.omega), ("zeta", sc.control.zeta),
+                                    ("integral_ratio", sc.control.integral_ratio)) if v is not None}
+        self.params = replace(params, control={**params.control, **tuning}) if tuning else params
         self.dt = 1.0 / sc.control.rate_hz
         self.every = sc.steps_per_control
-        gains = DPGains.from_params(self.params, omega=sc.control.omega, zeta=sc.control.zeta,
-                                    integral_ratio=sc.control.integral_ratio)
-        self.dp = DPController(self.params, gains, self.dt)
+        self.dp = DPController(self.params, default_gains(self.params), self.dt)
+        self._synced = False
         self.reference = PoseReference(sc.dock.pose)
         self.last: ThrusterCommand | None = None
         cmd_names = tuple(self.params.commands)
@@ -75,6 +77,8 @@ class ControllerLoop:
                 return self.last
             if st.step < self.last.step:
                 return None
+        if not self._synced:
+            self._sync_actuators(st)
         out = self.dp.step(np.asarray(st.eta), np.asarray(st.nu), self.reference.at(st.t))
         cmd = ThrusterCommand(step=st.step, t=st.t, values={k: float(v) for k, v in out.commands.items()},
                               source="dp", tau=tuple(float(x) for x in out.tau_achieved))
@@ -86,6 +90,15 @@ class ControllerLoop:
         if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
             self.flush(st.t)
         return cmd
+
+    def _sync_actuators(self, st: VesselState) -> None:
+        """Start the allocator from the plant's actual azimuth angles (reported as extra outputs)."""
+        self._synced = True
+        alpha = [st.extras.get(f"alpha{i}_actual") for i in (1, 2)]
+        if all(a is not None for a in alpha):
+            state = self.dp.state()
+            state["allocator"] = {**state.get("allocator", {}), "alpha": alpha}
+            self.dp.set_state(state)
 
     def flush(self, t: float | None = None) -> None:
         rec = self.p.recorder
