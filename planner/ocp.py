@@ -7,6 +7,7 @@
          x_min <= x <= x_max, u_min <= u <= u_max                      (3.2.26c-d)
          A (R1(psi) v_i + p) <= b + s,  s >= 0   for every hull vertex (3.2.23/3.2.25, 3.2.26e-f)
          -log(q_e(v_i) + eps) + log(1 + eps) <= s_e  for every vertex, ellipse  (3.2.21/3.2.34f)
+                                                 (s_e fixed at 0 unless OCPSettings.ellipse_slack)
 
 by direct collocation (section 2.4.3): N intervals of length h = T/N, a Lagrange polynomial of degree d on
 Legendre (or Radau) points per interval, piecewise-constant controls, the running cost by the collocation
@@ -18,13 +19,18 @@ constraints (``HalfSpaceConstraint``, ``EllipseConstraint``) and the initial gue
 Everything that changes between replans is a parameter of one compiled NLP: the initial state (through the
 variable bounds), the goal pose, the weights, the polygon (padded to ``max_halfspaces`` rows, padding rows
 0 p <= 1) and the ellipses (padded to ``max_ellipses``, padding inactive). Half-space rows are normalised to
-unit normals, so the slack is in metres.
+unit normals, so the slack is in metres. Padding is not free: with IPOPT a row costs the same whether it is
+real or padding, so size ``max_halfspaces`` to the polygons you use.
+
+The goal heading is passed unwrapped to within pi of x0's heading, so the Clipper's quadratic heading error
+(3.2.30) turns the short way; the milliAmpere's 1 - cos penalty (3.2.28) is wrap-safe anyway.
 
 Where the spatial constraints hold: at the interval boundaries t_1..t_N (t_0 is fixed by x0, so a constraint
 there could only make a replan from a slightly-outside state infeasible), and, if
 ``OCPSettings.spatial_at_collocation`` is set, also at the collocation points. Boundaries only is the default:
 it is cheaper by a factor d + 1 in spatial rows and, measured, keeps the collocation polynomial inside the
-polygon to well under a centimetre (see ``bench_ocp.py``); switch collocation points on for tight harbors.
+polygon to about a millimetre (1.3 mm turning in a corner; 0.19 mm with collocation points too, at ~3x the
+solve time; see ``bench_ocp.py``). ``OCPSettings.margin_m`` shrinks the polygon if that matters.
 
 Variable order per stage k is [x_k, u_k, x_k1..x_kd, s_k] with the continuity constraint
 x_{k+1} - p_k(t_{k+1}) = 0 first, so fatrop's structure detection sees an OCP. States and controls are scaled by
@@ -472,10 +478,13 @@ class OCPSettings:
     slack_max: float = math.inf
     """Upper bound on each slack (m)."""
     solver: str = "ipopt"
-    """'ipopt' (MUMPS, AMD ordering) or 'fatrop'."""
-    max_iter: int = 300
-    """Iteration limit."""
-    max_cpu_time_s: float = 10.0
+    """'ipopt' (MUMPS, AMD ordering; the default: converges on every case tried, detects infeasibility) or
+    'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried and needs
+    100+ iterations on some milliAmpere ones; see ``bench_ocp.py``)."""
+    max_iter: int = 1000
+    """Iteration limit. milliAmpere needs ~10-60 iterations; the Northern Clipper 100-370 (nonconvex thrust
+    allocation T(alpha) f)."""
+    max_cpu_time_s: float = 20.0
     """IPOPT CPU-time limit (s); fatrop has none and stops at ``max_iter``."""
     tol: float = 1e-6
     """Convergence tolerance (IPOPT ``tol``, fatrop ``tol``)."""

@@ -87,7 +87,7 @@ def test_lockstep_runs_are_identical(fmu_dir, tmp_path):
     for out in outs:
         berth("run", MILLI, "--out", out, "--max-time", "15", fmu_dir=fmu_dir, check_rc=1)
     a, b = ((o / "trajectory.csv").read_bytes() for o in outs)
-    assert len(a.splitlines()) == 151
+    assert len(a.splitlines()) == 1 + 151  # header + samples 0..150
     assert a == b
 
 
@@ -130,7 +130,7 @@ def test_unmapped_fmu_variable_is_a_clear_error(fmu_dir, built_fmus, tmp_path):
     scen = write_scenario(tmp_path / "alt.toml", MILLI, {'model = "milliampere"': f'model = "milliampere"\nfmu = "{alt}"'})
     res = berth("run", scen, "--out", tmp_path / "out", fmu_dir=fmu_dir)
     assert res.returncode == 2
-    assert "role 'x'" in res.stdout and "[vessel.ports]" in res.stdout and "north" in res.stdout
+    assert "role 'fx1'" in res.stdout and "[vessel.ports]" in res.stdout and "thrust_fwd_x" in res.stdout
 
 
 def test_bad_scenario_exits_2_naming_file_and_key(fmu_dir, tmp_path):
