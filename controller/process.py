@@ -1,10 +1,13 @@
 """The DP controller participant: ``berth controller --run ID --connect ENDPOINT``.
 
 On each controller instant (every ``1 / control.rate_hz`` of sim time) it turns vessel state k into thruster
-command k: tau = tau_ff + R^T(psi) tau_PID (thesis 2.3.3-2.3.5), allocated to the vessel's thrusters. The
-reference is the scenario's target pose, or the latest plan once a planner publishes plans. In lockstep it
-answers every controller instant exactly once (a re-sent state gets the same command again); in realtime it
-acts on the newest state it has.
+command k. In ``dp`` mode: tau = tau_ff + R^T(psi) tau_PID (thesis 2.3.3-2.3.5), allocated to the vessel's
+thrusters, tracking the scenario's target pose (no planner) or the latest plan (interpolated; the plan's
+forces as feed-forward). In ``open_loop`` mode it replays the plan's thruster commands (thesis 4.1).
+
+In lockstep it answers every controller instant exactly once (a re-sent state gets the same command again),
+and at the instant a plan takes effect (planning instant + ``planner.latency_steps``) it waits for that plan,
+so the run does not depend on how long a solve takes. In realtime it acts on the newest state and plan.
 """
 from __future__ import annotations
 
@@ -18,10 +21,10 @@ import rerun as rr
 from fmus.params import load_vessel
 from messages.participant import Participant, ParticipantArgs, join_run
 from messages.recording import ENTITY
-from messages.types import ThrusterCommand, VesselState
+from messages.types import Plan, ThrusterCommand, VesselState
 
 from .dp import DPController, default_gains
-from .reference import PoseReference
+from .reference import PoseReference, TrajectoryReference
 
 __all__ = ["ControllerLoop", "main"]
 
@@ -57,7 +60,15 @@ class ControllerLoop:
         self.every = sc.steps_per_control
         self.dp = DPController(self.params, default_gains(self.params), self.dt)
         self._synced = False
-        self.reference = PoseReference(sc.dock.pose)
+        self.planned = "planner" in sc.roles
+        self.open_loop = sc.control.mode == "open_loop"
+        self.plan_every = sc.steps_per_plan if self.planned else 0
+        self.latency = sc.planner.latency_steps if self.planned else 0
+        self.reference = None if self.planned else PoseReference(sc.dock.pose)
+        self.plan: Plan | None = None
+        self.plans_applied = 0
+        # commands that keep their last value when a replayed plan has run out (azimuth angles)
+        self._held = [i for i, n in enumerate(params.commands) if n.startswith("alpha")]
         self.last: ThrusterCommand | None = None
         cmd_names = tuple(self.params.commands)
         self.cols = {
@@ -67,6 +78,40 @@ class ControllerLoop:
             ENTITY.tracking_error: _Columns(("x", "y", "psi")),
         }
         self._flushed_t = 0.0
+
+    def plan_needed(self, step: int) -> int | None:
+        """The step of the plan that must be applied before answering ``step`` (lockstep), or None."""
+        if not self.planned:
+            return None
+        j = step - self.latency
+        return j if j >= 0 and j % self.plan_every == 0 else None
+
+    def is_duplicate(self, st: VesselState) -> bool:
+        return self.last is not None and st.step <= self.last.step
+
+    def apply_plan(self, plan: Plan) -> None:
+        if self.plan is not None and plan.step < self.plan.step:
+            return
+        self.plan = plan
+        self.plans_applied += 1
+        if not self.open_loop:
+            self.reference = TrajectoryReference.from_arrays(plan.times, plan.eta, plan.nu, tau_ff=plan.tau)
+
+    def _replay(self, t: float) -> tuple[dict[str, float], tuple[float, float, float]]:
+        names = self.params.commands
+        p = self.plan
+        if p is None or len(p.commands) == 0:
+            return {n: 0.0 for n in names}, (0.0, 0.0, 0.0)
+        i = int(np.searchsorted(p.times, t + 1e-9, side="right")) - 1
+        if 0 <= i < len(p.commands):
+            row, tau = p.commands[i], p.tau[i]
+        else:
+            row = np.zeros(len(names))
+            last = p.commands[-1 if i >= 0 else 0]
+            row[self._held] = last[self._held]
+            tau = np.zeros(3)
+        by_name = dict(zip(p.command_names, row))
+        return {n: float(by_name.get(n, 0.0)) for n in names}, tuple(float(x) for x in tau)
 
     def on_state(self, st: VesselState) -> ThrusterCommand | None:
         """The command for ``st`` (None when ``st`` is not a controller instant or is stale)."""
@@ -79,6 +124,17 @@ class ControllerLoop:
                 return None
         if not self._synced:
             self._sync_actuators(st)
+        if self.reference is None:
+            self.reference = PoseReference(st.eta)  # no plan yet: hold where we are
+        if self.open_loop:
+            values, tau = self._replay(st.t)
+            cmd = ThrusterCommand(step=st.step, t=st.t, values=values, source="open_loop", tau=tau)
+            self.last = cmd
+            self.cols[ENTITY.commands].add(st.t, [values[n] for n in self.params.commands])
+            self.cols[ENTITY.tau_achieved].add(st.t, tau)
+            if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
+                self.flush(st.t)
+            return cmd
         out = self.dp.step(np.asarray(st.eta), np.asarray(st.nu), self.reference.at(st.t))
         cmd = ThrusterCommand(step=st.step, t=st.t, values={k: float(v) for k, v in out.commands.items()},
                               source="dp", tau=tuple(float(x) for x in out.tau_achieved))
@@ -119,8 +175,25 @@ class ControllerLoop:
 def run_participant(p: Participant) -> int:
     loop = ControllerLoop(p)
     states: queue.Queue = p.bus.subscribe_queue(p.bus.keys.state, VesselState)
+    plans: queue.Queue = p.bus.subscribe_queue(p.bus.keys.plan, Plan)
+    pending: dict[int, Plan] = {}
     p.ready()
-    _log.info("controller ready: run %s, pace %s, %g Hz", p.run_info.run, p.run_info.pace, 1 / loop.dt)
+    _log.info("controller ready: run %s, pace %s, %g Hz, mode %s", p.run_info.run, p.run_info.pace, 1 / loop.dt,
+              p.scenario.control.mode)
+
+    def take_plans(block_for: int | None) -> bool:
+        """Move received plans to ``pending``; with ``block_for``, wait until that step's plan is there."""
+        while True:
+            try:
+                plan = plans.get(timeout=0.2) if block_for is not None and block_for not in pending else plans.get_nowait()
+            except queue.Empty:
+                if block_for is None or block_for in pending:
+                    return True
+                if p.should_stop():
+                    return False
+                continue
+            pending[plan.step] = plan
+
     while not p.should_stop():
         try:
             st = states.get(timeout=0.2)
@@ -132,6 +205,18 @@ def run_participant(p: Participant) -> int:
                     st = states.get_nowait()
                 except queue.Empty:
                     break
+            take_plans(None)
+            if pending:
+                loop.apply_plan(pending[max(pending)])
+                pending.clear()
+        elif st.step % loop.every == 0 and not loop.is_duplicate(st):
+            need = loop.plan_needed(st.step)
+            if need is not None:
+                if not take_plans(need):
+                    break
+                loop.apply_plan(pending.pop(need))
+                for old in [k for k in pending if k < need]:
+                    del pending[old]
         cmd = loop.on_state(st)
         if cmd is not None:
             p.bus.publish(p.bus.keys.command, cmd)

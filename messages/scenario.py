@@ -46,8 +46,9 @@ __all__ = [
     "with_overrides",
 ]
 
-METHODS = ("none", "direct")
-"""Planning methods this build implements ('none' = station keeping on the dock pose, no planner)."""
+METHODS = ("none", "direct", "A", "B")
+"""Planning methods ('none' = station keeping on the dock pose, no planner; direct = one OCP in the convex
+harbor, the baseline; A = tangential decomposition + switched OCP; B = road map + warm-started OCP)."""
 CONTROL_MODES = ("dp", "open_loop")
 VESSEL_MODELS = ("milliampere", "northern_clipper")
 OBSTACLE_KINDS = ("known", "hidden", "moving")
@@ -110,7 +111,7 @@ class DockConfig:
 @dataclass(frozen=True)
 class PlannerConfig:
     method: str = "none"
-    """none | direct (see METHODS)."""
+    """none | direct | A | B (see METHODS)."""
     period_s: float = 10.0
     """Replanning period (sim time)."""
     horizon_s: float = 120.0
@@ -121,6 +122,11 @@ class PlannerConfig:
     """ipopt | fatrop"""
     latency_steps: int = 0
     """In lockstep: a plan made from step k takes effect at step k + latency_steps."""
+    margin_m: float = 0.0
+    """Safety margin (m): the planner keeps the hull this far inside its spatial constraints."""
+    constrain_collocation_points: bool = False
+    """Also apply the spatial constraints at the collocation points, not only at the interval boundaries
+    (tighter between samples for long intervals, about 2-3x the solve time)."""
 
 
 @dataclass(frozen=True)
@@ -376,6 +382,8 @@ def _validate(sc: Scenario) -> Scenario:
         raise ScenarioError(f"{src}: planner.intervals must be at least 2, got {sc.planner.intervals}")
     if not 1 <= sc.planner.degree <= 9:
         raise ScenarioError(f"{src}: planner.degree must be 1..9, got {sc.planner.degree}")
+    if sc.planner.margin_m < 0:
+        raise ScenarioError(f"{src}: planner.margin_m must not be negative")
     if sc.planner.latency_steps < 0:
         raise ScenarioError(f"{src}: planner.latency_steps must not be negative")
     if sc.run.fmu_internal_step_s > sc.run.step_s:
@@ -390,6 +398,9 @@ def _validate(sc: Scenario) -> Scenario:
         r = sc.planner.period_s / sc.run.step_s
         if abs(r - round(r)) > 1e-6:
             raise ScenarioError(f"{src}: planner.period_s must be a whole number of run.step_s ({sc.run.step_s})")
+        if round(r) % int(round(ratio)) != 0:
+            raise ScenarioError(f"{src}: planner.period_s = {sc.planner.period_s} must be a whole number of control "
+                                f"periods (1 / control.rate_hz = {1 / sc.control.rate_hz:g} s)")
     if sc.control.mode == "open_loop" and sc.planner.method == "none":
         raise ScenarioError(
             f"{src}: control.mode = 'open_loop' replays a plan, but planner.method = 'none'; set a method"

@@ -40,7 +40,7 @@ from messages.errors import ScenarioError
 from messages.keys import validate_run_id
 from messages.recording import ENTITY, Recorder, file_sink, merge_segments, parse_segment_attachment
 from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_overrides
-from messages.types import Event, RunInfo, ThrusterCommand, VesselState
+from messages.types import Event, Plan, RunInfo, ThrusterCommand, VesselState
 
 from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantError, StartupError
 from .metrics import DockMonitor, clearance, hull_vertices, percentiles
@@ -168,6 +168,8 @@ class _Run:
         self.bus: Bus | None = None
         self.supervisor: Supervisor | None = None
         self.collector = _Collector(self.parts)
+        self.plan_stats: list[dict] = []
+        self.planner_summary: dict = {}
         self.started_wall = time.monotonic()
         self.sim_wall = 0.0
         self.track_from = 0
@@ -216,13 +218,20 @@ class _Run:
         self.bus.serve(self.bus.keys.scenario, lambda: info)
         self.bus.subscribe(self.bus.keys.command, ThrusterCommand, lambda m: self.inbox.put(("command", m)))
         self.bus.subscribe(self.bus.keys.event, Event, self._on_event)
+        self.bus.subscribe(self.bus.keys.plan, Plan, self._on_plan)
         self.bus.subscribe_raw(self.bus.keys.rrd("*"), self.collector.on_segment)
         self.bus.declare_alive("orchestrator")
         return listen
 
     def _on_event(self, ev: Event) -> None:
         if ev.source != "orchestrator":
+            if ev.kind == "info" and "planner_summary" in ev.data:
+                self.planner_summary = dict(ev.data["planner_summary"])
+                return
             self.inbox.put(("event", ev))
+
+    def _on_plan(self, plan: Plan) -> None:
+        self.plan_stats.append({"step": plan.step, "plan_id": plan.plan_id, "status": plan.status, **plan.stats})
 
     def log_static(self) -> None:
         rec, sc = self.recorder, self.sc
@@ -241,9 +250,6 @@ class _Run:
 
     def record_state(self, st: VesselState) -> None:
         self.series.add(st.t, st.eta, st.nu)
-        self.recorder.set_time(st.t)
-        hull = hull_vertices(np.array([st.eta]), self.params.hull)[0]
-        self.recorder.log(ENTITY.hull, rr.LineStrips2D([_closed(hull)], colors=[[230, 160, 20]]))
         if st.t - self.series.t[self.series.sent] >= self.recorder.flush_every_s:
             self.flush_series()
 
@@ -256,6 +262,9 @@ class _Run:
         eta = np.asarray(s.eta[lo:hi])
         nu = np.asarray(s.nu[lo:hi])
         tc = [self.recorder.time_column(t)]
+        hulls = hull_vertices(eta, self.params.hull)
+        hulls = np.concatenate([hulls, hulls[:, :1]], axis=1)
+        self.recorder.send_columns(ENTITY.hull, tc, rr.LineStrips2D.columns(strips=list(hulls)))
         for j, name in enumerate(("x", "y", "psi")):
             self.recorder.send_columns(f"{ENTITY.eta}/{name}", tc, rr.Scalars.columns(scalars=eta[:, j]))
         for j, name in enumerate(("u", "v", "r")):
@@ -283,8 +292,11 @@ class _Run:
                 waited += RESEND_S
                 self.supervisor.check_processes()
                 if waited >= deadline:
-                    raise ParticipantStalled("controller", f"controller sent no command for step {st.step} "
-                                             f"within {deadline:.0f} s (run.step_timeout_s)")
+                    waiting_plan = "planner" in self.sc.roles and st.step % self.sc.steps_per_plan == 0
+                    raise ParticipantStalled(
+                        "planner" if waiting_plan else "controller",
+                        f"controller sent no command for step {st.step} within {deadline:.0f} s (run.step_timeout_s)"
+                        + ("; it waits for the planner's plan of this step: is a solve hanging?" if waiting_plan else ""))
                 self.bus.publish(self.bus.keys.state, st)
                 continue
             cmd = self._handle(item)
@@ -391,6 +403,27 @@ class _Run:
             self._handle(item)
 
     # -- summary ----------------------------------------------------------------------------------
+    def planner_block(self) -> dict | None:
+        if "planner" not in self.sc.roles:
+            return None
+        stats = sorted({s["plan_id"]: s for s in self.plan_stats}.values(), key=lambda s: s["plan_id"])
+        solved = [s for s in stats if s.get("solver_status") not in ("hold", "no_path", "error")]
+        times = [s["solve_time_s"] for s in solved if s.get("solve_time_s") is not None]
+        iters = [s["iterations"] for s in solved if s.get("iterations") is not None]
+        linear = sorted({s["linear_solver"] for s in solved if s.get("linear_solver")})
+        return {
+            "method": self.sc.planner.method,
+            "solves": len(solved),
+            "failures": sum(1 for s in solved if not s.get("solve_success")),
+            "fallbacks": {k: sum(1 for s in stats if s.get("fallback") == k) for k in ("previous", "hold")},
+            "no_path": sum(1 for s in stats if s.get("solver_status") == "no_path"),
+            "solve_time_s": percentiles(times),
+            "iterations": {"median": float(np.median(iters)) if iters else None, "max": max(iters) if iters else None},
+            "linear_solver": linear[0] if len(linear) == 1 else (linear or None),
+            "solver": sorted({s["solver"] for s in solved if s.get("solver")}) or None,
+            **self.planner_summary,
+        }
+
     def summary(self, wall_total: float) -> dict:
         sc = self.sc
         s = self.series
@@ -417,7 +450,9 @@ class _Run:
                     "host": hd.info.host if hd.info else None,
                 })
         reached = self.exit_reason in ("reached", "docked")
+        collided = bool(min_clear is not None and min_clear < 0)
         return {
+            "success": reached and not collided,
             "scenario": sc.name,
             "scenario_file": str(sc.source),
             "run_id": self.run_id,
@@ -429,13 +464,14 @@ class _Run:
             "reached": reached,
             "docked": reached and sc.planner.method != "none",
             "time_to_target_s": self.reached_at if reached else None,
+            "dock_time_s": self.reached_at if reached and sc.planner.method != "none" else None,
             "final_position_error_m": pos_err,
             "final_heading_error_deg": head_err,
             "final_speed_m_s": float(math.hypot(nu[-1, 0], nu[-1, 1])) if len(nu) else None,
             "min_clearance_m": min_clear,
             "min_clearance_against": min_what,
             "min_clearance_t_s": min_t,
-            "collided": bool(min_clear is not None and min_clear < 0),
+            "collided": collided,
             "sim_time_s": sim_time,
             "wall_time_s": wall_total,
             "loop_wall_time_s": self.sim_wall,
@@ -444,6 +480,7 @@ class _Run:
             "step_overhead_ms": {k: (v * 1e3 if v is not None else None)
                                  for k, v in percentiles(self.overheads).items()},
             "participants": participants,
+            "planner": self.planner_block(),
             "events": self.events,
             "exit_reason": self.exit_reason,
             "failure": self.failure,
@@ -529,7 +566,11 @@ def main(opts: RunOptions) -> int:
         run.exit_reason, run.failure = "internal_error", f"{type(exc).__name__}: {exc}"
         code = EXIT_FAILURE
     finally:
-        _finish(run, wall_start)
+        summary = _finish(run, wall_start)
+        if code == EXIT_REACHED and summary.get("collided"):
+            _log.error("the target was reached but the hull touched land or an obstacle (min clearance %.3f m)",
+                       summary["min_clearance_m"])
+            code = EXIT_NOT_REACHED
         logging.getLogger().removeHandler(handler)
         handler.close()
     return code
@@ -545,6 +586,13 @@ def _finish(run: _Run, wall_start: float) -> None:
                 missing = run.collector.wait_final(alive, timeout_s=15.0)
                 if missing:
                     _log.warning("no final recording segment from %s", ", ".join(missing))
+                while True:  # events the participants sent while the run ended
+                    try:
+                        item = run.inbox.get_nowait()
+                    except queue.Empty:
+                        break
+                    if item[0] == "event":
+                        run._record_event(item[1])
                 run.supervisor.stop()
     except Exception:
         _log.exception("error while stopping participants")
@@ -572,3 +620,4 @@ def _finish(run: _Run, wall_start: float) -> None:
         _log.exception("could not write the trajectory")
     (run.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     _log.info("run %s ended: %s; summary %s", run.run_id, summary["exit_reason"], run.out / "summary.json")
+    return summary

@@ -1,0 +1,170 @@
+"""The planner participant: ``berth planner --run ID --connect ENDPOINT``.
+
+At every planning instant (every ``planner.period_s`` of sim time) it plans from vessel state k with the
+scenario's method and publishes ``plan`` k, carrying the state it was planned from and the solve statistics.
+In lockstep the controller waits for plan k before it computes command k, so a run stays deterministic
+whatever the solve takes; in realtime the plan applies when it arrives.
+
+A failed solve is never silent: it is published as a ``solve_failed`` event, and the plan sent instead is the
+last feasible plan (if it still covers the present) or a stop-and-hold plan; the next instant tries again.
+"""
+from __future__ import annotations
+
+import logging
+import queue
+from dataclasses import dataclass
+
+import numpy as np
+import rerun as rr
+
+from messages.participant import Participant, ParticipantArgs, join_run
+from messages.recording import ENTITY
+from messages.types import Plan, VesselState
+
+from .methods import Obstacle, PlanOutcome, World, make_method, state_vector
+from .models import planning_model
+from .ocp import OCPResult
+
+__all__ = ["PlannerLoop", "main", "plan_message"]
+
+_log = logging.getLogger("berth.planner")
+
+
+def plan_message(res: OCPResult, *, step: int, t: float, plan_id: int, method: str, x0: np.ndarray,
+                 goal, status: str | None = None, success: bool | None = None, stats: dict | None = None) -> Plan:
+    """The ``Plan`` message for an OCP result."""
+    return Plan(
+        step=step, t=t, plan_id=plan_id, method=method,
+        status=status or res.status, success=res.success if success is None else success,
+        times=np.asarray(res.t, dtype=float), eta=np.asarray(res.eta, dtype=float),
+        nu=np.asarray(res.nu, dtype=float), tau=np.asarray(res.tau, dtype=float),
+        commands=np.asarray(res.commands, dtype=float), command_names=tuple(res.command_names),
+        eta0=tuple(float(v) for v in x0[:3]), nu0=tuple(float(v) for v in x0[3:6]),
+        goal=tuple(float(v) for v in np.asarray(goal)[:3]), stats=stats or {},
+    )
+
+
+@dataclass
+class _Decision:
+    plan: Plan
+    events: list[tuple[str, str, dict]]
+
+
+class PlannerLoop:
+    """The planner's reaction to states; separate from the process so tests can drive it directly."""
+
+    def __init__(self, p: Participant):
+        self.p = p
+        sc = p.scenario
+        self.model = planning_model(sc.vessel.model)
+        self.method = make_method(sc, self.model)
+        obstacles = tuple(Obstacle(i, np.asarray(o.polygon, dtype=float)) for i, o in enumerate(sc.obstacles)
+                          if o.kind == "known")
+        self.world = World(harbor=np.asarray(sc.harbor.polygon, dtype=float), dock=np.asarray(sc.dock.pose),
+                           obstacles=obstacles)
+        self.every = sc.steps_per_plan
+        self.plan_id = 0
+        self.last: Plan | None = None
+        self.last_good: OCPResult | None = None
+        self._recorded_version = -1
+
+    def due(self, st: VesselState) -> bool:
+        return st.step % self.every == 0
+
+    def on_state(self, st: VesselState, force: bool = False) -> _Decision | None:
+        """The plan for ``st`` at a planning instant (or any state when ``force``, in realtime)."""
+        if not (force or self.due(st)):
+            return None
+        if self.last is not None and st.step <= self.last.step:
+            return _Decision(self.last, []) if st.step == self.last.step else None
+        x0 = state_vector(self.model, st.eta, st.nu, st.extras)
+        try:
+            out = self.method.plan(st.t, x0, self.world)
+        except Exception as exc:  # a planner bug must not leave the vessel without a plan
+            _log.exception("method %s failed at t=%.1f", self.method.name, st.t)
+            out = PlanOutcome(self.method.hold(st.t, x0, "error"), self.world.dock,
+                              [("solve_failed", f"{type(exc).__name__}: {exc}", {})])
+        res = out.result
+        events = list(out.events)
+        stats = {"solve_time_s": res.solve_time_s, "iterations": res.iterations, "linear_solver": res.linear_solver,
+                 "solver": res.solver, "objective": res.objective, "slack_max": res.slack_max,
+                 "solver_status": res.status, "solve_success": bool(res.success), "fallback": None, **out.info}
+        self.plan_id += 1
+        if res.success:
+            self.last_good = res
+            plan = plan_message(res, step=st.step, t=st.t, plan_id=self.plan_id, method=self.method.name, x0=x0,
+                                goal=out.goal, stats=stats)
+        else:
+            solved = res.status not in ("hold", "no_path", "error")
+            if solved:
+                events.append(("solve_failed", f"{self.method.name}: {res.status} after {res.iterations} iterations "
+                               f"({res.solve_time_s:.2f} s)", {"status": res.status, "iterations": res.iterations}))
+            keep = self.last_good if (self.last_good is not None and self.last_good.t[-1] > st.t + 1e-9) else None
+            if keep is not None and solved:
+                stats["fallback"] = "previous"
+                plan = plan_message(keep, step=st.step, t=st.t, plan_id=self.plan_id, method=self.method.name,
+                                    x0=x0, goal=out.goal, status=f"kept_previous ({res.status})", success=False,
+                                    stats=stats)
+            else:
+                hold = res if res.status in ("hold", "no_path") else self.method.hold(st.t, x0, "hold")
+                stats["fallback"] = "hold"
+                plan = plan_message(hold, step=st.step, t=st.t, plan_id=self.plan_id, method=self.method.name,
+                                    x0=x0, goal=out.goal, status=hold.status, success=False, stats=stats)
+        self.last = plan
+        self.record(plan)
+        return _Decision(plan, events)
+
+    def record(self, plan: Plan) -> None:
+        rec = self.p.recorder
+        rec.set_time(plan.t)
+        if self.world.version != self._recorded_version:
+            self._recorded_version = self.world.version
+            self.method.record(rec, plan.t, self.world)
+        rec.log(ENTITY.plan_path, rr.LineStrips2D([plan.eta[:, :2]], colors=[[250, 120, 30]]))
+        rec.log(f"{ENTITY.solve}/time_s", rr.Scalars(float(plan.stats.get("solve_time_s") or 0.0)))
+        rec.log(f"{ENTITY.solve}/iterations", rr.Scalars(float(plan.stats.get("iterations") or 0)))
+        rec.log(f"{ENTITY.solve}/success", rr.Scalars(1.0 if plan.stats.get("solve_success") else 0.0))
+        rec.maybe_flush(plan.t)
+
+
+def run_participant(p: Participant) -> int:
+    loop = PlannerLoop(p)
+    states: queue.Queue = p.bus.subscribe_queue(p.bus.keys.state, VesselState)
+    p.ready()
+    _log.info("planner ready: run %s, method %s, every %d steps", p.run_info.run, loop.method.name, loop.every)
+    next_step = 0
+    while not p.should_stop():
+        try:
+            st = states.get(timeout=0.2)
+        except queue.Empty:
+            continue
+        if not p.lockstep:
+            while True:
+                try:
+                    st = states.get_nowait()
+                except queue.Empty:
+                    break
+            if st.step < next_step:
+                continue
+        # realtime: plan from the newest state at or after the planning instant
+        decision = loop.on_state(st, force=not p.lockstep)
+        if decision is None:
+            continue
+        for kind, message, data in decision.events:
+            p.event(st.step, st.t, kind, message, **data)
+        p.bus.publish(p.bus.keys.plan, decision.plan)
+        next_step = (decision.plan.step // loop.every + 1) * loop.every
+    _log.info("planner stopping: %s", p.end_reason)
+    summary = {"method": loop.method.name, "plans": loop.plan_id, **loop.method.summary()}
+    p.event(loop.last.step if loop.last else 0, loop.last.t if loop.last else 0.0, "info", "planner summary",
+            planner_summary=summary)
+    return 0 if p.ended.is_set() else 3
+
+
+def main(args: ParticipantArgs) -> int:
+    """Join run ``args.run`` as the planner and serve it until the run ends."""
+    p = join_run(args, _log)
+    try:
+        return run_participant(p)
+    finally:
+        p.close()
