@@ -25,9 +25,16 @@ $(FMU_STAMP): $(STAMP) $(FMU_SOURCES)
 
 fmus: $(FMU_STAMP)
 
+# The main job: the milliAmpere docks at the quay (planner + DP controller + FMU), into runs/demo. Then the
+# other shipped demos, each into its own runs/demo-* folder.
+DEMOS := milliampere_station_keeping clipper_station_keeping clipper_open_harbor
+
 demo: fmus
-	$(PY) -m berth.cli run scenarios/milliampere_station_keeping.toml --out runs/demo --run-id demo
-	$(PY) -m berth.cli run scenarios/clipper_station_keeping.toml --out runs/demo-clipper --run-id demo-clipper
+	$(PY) -m berth.cli run scenarios/milliampere_open_harbor.toml --out runs/demo --run-id demo
+	@for s in $(DEMOS); do \
+	  $(PY) -m berth.cli run scenarios/$$s.toml --out runs/demo-$$s --run-id demo-$$s || exit $$?; \
+	done
+	@$(PY) -m orchestrator.report runs/demo $(addprefix runs/demo-,$(DEMOS))
 
 test: fmus
 	$(PY) -m pytest $(PYTEST_ARGS)

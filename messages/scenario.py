@@ -122,6 +122,10 @@ class PlannerConfig:
     """ipopt | fatrop"""
     latency_steps: int = 0
     """In lockstep: a plan made from step k takes effect at step k + latency_steps."""
+    max_iterations: int = 1000
+    """Solver iteration limit per plan; a plan that hits it counts as a failed solve."""
+    max_solve_time_s: float = 20.0
+    """Solver CPU-time limit per plan (s)."""
     margin_m: float = 0.0
     """Safety margin (m): the planner keeps the hull this far inside its spatial constraints."""
     constrain_collocation_points: bool = False
@@ -382,6 +386,10 @@ def _validate(sc: Scenario) -> Scenario:
         raise ScenarioError(f"{src}: planner.intervals must be at least 2, got {sc.planner.intervals}")
     if not 1 <= sc.planner.degree <= 9:
         raise ScenarioError(f"{src}: planner.degree must be 1..9, got {sc.planner.degree}")
+    if sc.planner.max_iterations < 1:
+        raise ScenarioError(f"{src}: planner.max_iterations must be at least 1")
+    if sc.planner.max_solve_time_s <= 0:
+        raise ScenarioError(f"{src}: planner.max_solve_time_s must be positive")
     if sc.planner.margin_m < 0:
         raise ScenarioError(f"{src}: planner.margin_m must not be negative")
     if sc.planner.latency_steps < 0:
