@@ -8,7 +8,10 @@ method is testable in a plain loop and a benchmark can run them side by side.
 
 | method   | spatial constraint                                      | goal                 | guess                  |
 |----------|---------------------------------------------------------|----------------------|------------------------|
-| direct   | the (convex) harbor polygon (Martinsen et al. 2019)      | the dock             | line, then shifted plan|
+| direct   | the largest obstacle-free convex part of the (convex)    | the dock             | line, then shifted plan|
+|          | harbor that holds the start (Martinsen et al. 2019)       |                      |                        |
+| A        | the decomposition region of the active waypoint (3.2.33) | the active waypoint  | shifted plan / line    |
+| B        | largest convex land-free set + obstacle ellipses (3.2.34)| the dock             | road-map line, shifted |
 """
 from __future__ import annotations
 
@@ -100,8 +103,38 @@ class PlanningMethod(ABC):
         return hold_plan(x0, self.settings.horizon_s, self.settings.intervals, self.model, t0=t, status=status)
 
 
+def obstacle_free_convex_set(harbor: np.ndarray, obstacles, point) -> np.ndarray:
+    """A convex part of the convex ``harbor`` that holds ``point`` and no obstacle: each convex obstacle is
+    cut away by the half-plane beyond one of its edges that keeps ``point``, the edge leaving the most area
+    (nearest obstacles first). This is the single obstacle-free convex set of Martinsen et al. (2019)."""
+    from .geometry import as_vertices, clip_convex, halfspaces
+
+    region = as_vertices(harbor)
+    p = np.asarray(point, dtype=float)[:2]
+    obs = sorted((as_vertices(o) for o in obstacles), key=lambda v: float(np.min(np.hypot(*(v - p).T))))
+    for verts in obs:
+        A, b = halfspaces(verts)
+        best, best_area = None, -1.0
+        for a_row, b_row in zip(A, b):
+            if a_row @ p < b_row:  # point is not beyond this edge
+                continue
+            cut = clip_convex(region, -a_row[None, :], -np.array([b_row]))
+            if len(cut) >= 3:
+                x, y = cut[:, 0], cut[:, 1]
+                area = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+                if area > best_area:
+                    best, best_area = cut, area
+        if best is None:
+            raise PlannerConfigError(f"the start {p.tolist()} lies inside an obstacle; no obstacle-free convex set holds it")
+        region = best
+    return region
+
+
 class DirectMethod(PlanningMethod):
-    """The baseline: one OCP to the dock with the hull inside the convex harbor (thesis 3.2.5, eq. 3.2.23)."""
+    """The baseline: one OCP to the dock with every hull vertex inside one obstacle-free convex set
+    (thesis 3.2.5, eq. 3.2.23; Martinsen et al. 2019). With obstacles between the start and the dock the set
+    cannot hold the dock, and the vessel stops at the set's edge nearest the dock: the local optimum that
+    methods A and B are made to escape."""
 
     name = "direct"
 
@@ -112,12 +145,29 @@ class DirectMethod(PlanningMethod):
             raise PlannerConfigError("method 'direct' needs a convex harbor polygon; use method A or B")
         super().__init__(model, settings)
         self.ocp = DockingOCP(model, settings)
+        self.region: np.ndarray | None = None
+        self._version = -1
 
     def plan(self, t: float, x0: np.ndarray, world: World) -> PlanOutcome:
-        res = self.ocp.solve(x0, world.dock, polygon=world.harbor, warm_start=self._warm_start(t), t0=t)
+        events = []
+        if self.region is None or world.version != self._version:
+            static = [o.polygon for o in world.obstacles if not o.moving]
+            self.region = obstacle_free_convex_set(world.harbor, static, x0[:2])
+            self._version = world.version
+            if static:
+                events.append(("info", f"direct: one convex set of {len(self.region)} edges keeps the hull clear of "
+                               f"{len(static)} obstacle(s)", {}))
+        res = self.ocp.solve(x0, world.dock, polygon=self.region, warm_start=self._warm_start(t), t0=t)
         if res.success:
             self.previous = res
-        return PlanOutcome(res, np.asarray(world.dock, dtype=float))
+        return PlanOutcome(res, np.asarray(world.dock, dtype=float), events)
+
+    def record(self, recorder, t: float, world: World) -> None:
+        import rerun as rr
+
+        if self.region is not None:
+            ring = np.vstack([self.region, self.region[:1]])
+            recorder.log("world/direct/region", rr.LineStrips2D([ring], colors=[[90, 200, 90]]))
 
 
 METHOD_NAMES = ("direct", "A", "B")
@@ -138,7 +188,9 @@ def make_method(scenario, model: PlanningModel) -> PlanningMethod:
     name = scenario.planner.method
     harbor = np.asarray(scenario.harbor.polygon, dtype=float)
     if name == "direct":
-        return DirectMethod(model, ocp_settings(scenario.planner, len(harbor)), harbor)
+        # each obstacle cut adds at most one edge to the convex set
+        n_edges = len(harbor) + sum(1 for o in scenario.obstacles if o.kind == "known")
+        return DirectMethod(model, ocp_settings(scenario.planner, n_edges), harbor)
     if name == "A":
         from .switched import MethodA
 
