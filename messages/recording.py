@@ -36,6 +36,7 @@ __all__ = [
     "parse_segment_attachment",
     "merge_segments",
     "rerun_cli",
+    "default_blueprint",
 ]
 
 APP_ID = "berth"
@@ -62,6 +63,38 @@ class ENTITY:
     tracking_error = "controller/tracking_error"  # /x, /y, /psi
     solve = "planner/solve"    # /time_s, /iterations
     events = "events"
+
+
+def default_blueprint():
+    """The layout a recording opens with: the harbor map beside the time series of the run."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/world", name="Harbor (x north, y east)"),
+            rrb.Tabs(
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.eta}", name="η = [x, y, ψ]"),
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.nu}", name="ν = [u, v, r]"),
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.error}", name="error to the dock"),
+                    name="Vessel",
+                ),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.tau}", name="τ desired"),
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.commands}", name="thruster commands"),
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.tracking_error}", name="tracking error"),
+                    name="Controller",
+                ),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.solve}", name="solves"),
+                    rrb.TextLogView(origin=f"/{ENTITY.events}", name="events"),
+                    name="Planner & events",
+                ),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
 
 
 Sink = Callable[[bytes, int, bool], None]
@@ -171,7 +204,6 @@ def rerun_cli() -> list[str]:
 
 def _cli_env() -> dict[str, str]:
     env = dict(os.environ)
-    env.setdefault("RERUN_ANALYTICS", "0")
     return env
 
 

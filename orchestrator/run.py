@@ -38,7 +38,8 @@ from fmus.params import load_vessel
 from messages.bus import Bus, ZenohOptions, free_tcp_endpoint
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
-from messages.recording import ENTITY, Recorder, file_sink, merge_segments, parse_segment_attachment
+from messages.recording import (ENTITY, Recorder, default_blueprint, file_sink, merge_segments,
+                                parse_segment_attachment)
 from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_overrides
 from messages.types import Event, Plan, RunInfo, ThrusterCommand, VesselState
 
@@ -235,6 +236,7 @@ class _Run:
 
     def log_static(self) -> None:
         rec, sc = self.recorder, self.sc
+        rec.rec.send_blueprint(default_blueprint())
         rec.log(ENTITY.harbor, rr.LineStrips2D([_closed(sc.harbor.polygon)], colors=[[40, 120, 200]]), static=True)
         for i, ob in enumerate(sc.obstacles):
             if ob.kind != "moving":
