@@ -67,6 +67,7 @@ class ControllerLoop:
         self.reference = None if self.planned else PoseReference(sc.dock.pose)
         self.plan: Plan | None = None
         self.plans_applied = 0
+        self._alpha0: np.ndarray | None = None
         # commands that keep their last value when a replayed plan has run out (azimuth angles)
         self._held = [i for i, n in enumerate(params.commands) if n.startswith("alpha")]
         self.last: ThrusterCommand | None = None
@@ -94,6 +95,7 @@ class ControllerLoop:
             return
         self.plan = plan
         self.plans_applied += 1
+        self._alpha0 = None  # the azimuth angles when this plan starts, from the next state
         if not self.open_loop:
             self.reference = TrajectoryReference.from_arrays(plan.times, plan.eta, plan.nu, tau_ff=plan.tau)
 
@@ -104,7 +106,15 @@ class ControllerLoop:
             return {n: 0.0 for n in names}, (0.0, 0.0, 0.0)
         i = int(np.searchsorted(p.times, t + 1e-9, side="right")) - 1
         if 0 <= i < len(p.commands):
-            row, tau = p.commands[i], p.tau[i]
+            row, tau = p.commands[i].copy(), p.tau[i]
+            if self._held:
+                # the plan's azimuth angles are linear within an interval (their rate is the control) and the
+                # commands hold the angle at the interval's end: command the angle the plan has at t, so the
+                # rate-limited plant follows the plan instead of racing ahead to the end angle
+                start = p.commands[i - 1][self._held] if i > 0 else self._alpha0
+                if start is not None:
+                    s = (t - p.times[i]) / (p.times[i + 1] - p.times[i])
+                    row[self._held] = start + s * (row[self._held] - start)
         else:
             row = np.zeros(len(names))
             last = p.commands[-1 if i >= 0 else 0]
@@ -127,6 +137,9 @@ class ControllerLoop:
         if self.reference is None:
             self.reference = PoseReference(st.eta)  # no plan yet: hold where we are
         if self.open_loop:
+            if self._alpha0 is None and self._held:
+                alpha = [st.extras.get(f"{self.params.commands[i]}_actual") for i in self._held]
+                self._alpha0 = np.asarray(alpha, dtype=float) if None not in alpha else None
             values, tau = self._replay(st.t)
             cmd = ThrusterCommand(step=st.step, t=st.t, values=values, source="open_loop", tau=tau)
             self.last = cmd

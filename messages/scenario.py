@@ -126,6 +126,9 @@ class PlannerConfig:
     """Solver iteration limit per plan; a plan that hits it counts as a failed solve."""
     max_solve_time_s: float = 20.0
     """Solver CPU-time limit per plan (s)."""
+    max_slack_m: float | None = None
+    """Largest violation (m) the slack variables may buy on a spatial constraint; unset = the thesis's soft
+    constraints. A finite value stops a far-away goal from pulling a plan through an obstacle."""
     margin_m: float = 0.0
     """Safety margin (m): the planner keeps the hull this far inside its spatial constraints."""
     constrain_collocation_points: bool = False
@@ -390,6 +393,8 @@ def _validate(sc: Scenario) -> Scenario:
         raise ScenarioError(f"{src}: planner.max_iterations must be at least 1")
     if sc.planner.max_solve_time_s <= 0:
         raise ScenarioError(f"{src}: planner.max_solve_time_s must be positive")
+    if sc.planner.max_slack_m is not None and sc.planner.max_slack_m < 0:
+        raise ScenarioError(f"{src}: planner.max_slack_m must not be negative")
     if sc.planner.margin_m < 0:
         raise ScenarioError(f"{src}: planner.margin_m must not be negative")
     if sc.planner.latency_steps < 0:

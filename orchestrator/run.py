@@ -418,7 +418,7 @@ class _Run:
             "solves": len(solved),
             "failures": sum(1 for s in solved if not s.get("solve_success")),
             "fallbacks": {k: sum(1 for s in stats if s.get("fallback") == k) for k in ("previous", "hold")},
-            "no_path": sum(1 for s in stats if s.get("solver_status") == "no_path"),
+            "no_path_plans": sum(1 for s in stats if s.get("solver_status") == "no_path"),
             "solve_time_s": percentiles(times),
             "iterations": {"median": float(np.median(iters)) if iters else None, "max": max(iters) if iters else None},
             "linear_solver": linear[0] if len(linear) == 1 else (linear or None),

@@ -179,7 +179,7 @@ def ocp_settings(planner_cfg, n_halfspaces: int) -> OCPSettings:
     return OCPSettings(horizon_s=planner_cfg.horizon_s, intervals=planner_cfg.intervals, degree=planner_cfg.degree,
                        solver=planner_cfg.solver, max_halfspaces=max(3, int(n_halfspaces)),
                        margin_m=planner_cfg.margin_m, max_iter=planner_cfg.max_iterations,
-                       max_cpu_time_s=planner_cfg.max_solve_time_s,
+                       max_cpu_time_s=planner_cfg.max_solve_time_s, slack_max=math.inf if planner_cfg.max_slack_m is None else planner_cfg.max_slack_m,
                        spatial_at_collocation=planner_cfg.constrain_collocation_points)
 
 

@@ -66,7 +66,6 @@ class PlannerLoop:
         self.plan_id = 0
         self.last: Plan | None = None
         self.last_good: OCPResult | None = None
-        self._recorded_version = -1
 
     def due(self, st: VesselState) -> bool:
         return st.step % self.every == 0
@@ -117,9 +116,7 @@ class PlannerLoop:
     def record(self, plan: Plan) -> None:
         rec = self.p.recorder
         rec.set_time(plan.t)
-        if self.world.version != self._recorded_version:
-            self._recorded_version = self.world.version
-            self.method.record(rec, plan.t, self.world)
+        self.method.record(rec, plan.t, self.world)  # methods log their geometry only when it changes
         rec.log(ENTITY.plan_path, rr.LineStrips2D([plan.eta[:, :2]], colors=[[250, 120, 30]]))
         rec.log(f"{ENTITY.solve}/time_s", rr.Scalars(float(plan.stats.get("solve_time_s") or 0.0)))
         rec.log(f"{ENTITY.solve}/iterations", rr.Scalars(float(plan.stats.get("iterations") or 0)))
