@@ -207,17 +207,8 @@ def run_participant(p: Participant) -> int:
                 continue
             pending[plan.step] = plan
 
-    while not p.should_stop():
-        try:
-            st = states.get(timeout=0.2)
-        except queue.Empty:
-            continue
+    for st in p.incoming(states):
         if not p.lockstep:
-            while True:
-                try:
-                    st = states.get_nowait()
-                except queue.Empty:
-                    break
             take_plans(None)
             if pending:
                 loop.apply_plan(pending[max(pending)])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import queue
 import socket
 import threading
 import time
@@ -96,6 +97,21 @@ class Participant:
 
     def should_stop(self) -> bool:
         return self.ended.is_set() or self.orchestrator_lost.is_set()
+
+    def incoming(self, q: "queue.Queue"):
+        """Messages from ``q`` until the run ends: every one in lockstep, the newest one in realtime."""
+        while not self.should_stop():
+            try:
+                msg = q.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if not self.lockstep:
+                while True:
+                    try:
+                        msg = q.get_nowait()
+                    except queue.Empty:
+                        break
+            yield msg
 
     def event(self, step: int, t: float, kind: str, message: str = "", **data) -> None:
         self.bus.publish(self.bus.keys.event, Event(step=step, t=t, kind=kind, source=self.role, message=message, data=data))

@@ -130,19 +130,9 @@ def run_participant(p: Participant) -> int:
     p.ready()
     _log.info("planner ready: run %s, method %s, every %d steps", p.run_info.run, loop.method.name, loop.every)
     next_step = 0
-    while not p.should_stop():
-        try:
-            st = states.get(timeout=0.2)
-        except queue.Empty:
+    for st in p.incoming(states):
+        if not p.lockstep and st.step < next_step:
             continue
-        if not p.lockstep:
-            while True:
-                try:
-                    st = states.get_nowait()
-                except queue.Empty:
-                    break
-            if st.step < next_step:
-                continue
         # realtime: plan from the newest state at or after the planning instant
         decision = loop.on_state(st, force=not p.lockstep)
         if decision is None:

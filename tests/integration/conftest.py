@@ -12,3 +12,9 @@ from fmus.build import build_fmus
 def built_fmus(tmp_path_factory) -> dict[str, Path]:
     """name -> path of MilliAmpere.fmu, NorthernClipper.fmu and MilliAmpereAlt.fmu, built into a session tmp dir."""
     return build_fmus(tmp_path_factory.mktemp("fmus"), ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt"])
+
+
+@pytest.fixture(scope="session")
+def fmu_dir(built_fmus) -> Path:
+    """The folder holding the session's FMUs (what BERTH_FMU_DIR points runs at)."""
+    return built_fmus["MilliAmpere"].parent

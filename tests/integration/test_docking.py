@@ -12,10 +12,6 @@ MILLI = ROOT / "scenarios" / "milliampere_open_harbor.toml"
 CLIPPER = ROOT / "scenarios" / "clipper_open_harbor.toml"
 
 
-@pytest.fixture(scope="session")
-def fmu_dir(built_fmus):
-    return built_fmus["MilliAmpere"].parent
-
 
 @pytest.fixture(scope="module")
 def milli_dock(fmu_dir, tmp_path_factory):

@@ -18,10 +18,6 @@ MILLI = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 CLIPPER = ROOT / "scenarios" / "clipper_station_keeping.toml"
 
 
-@pytest.fixture(scope="session")
-def fmu_dir(built_fmus):
-    return built_fmus["MilliAmpere"].parent
-
 
 @pytest.fixture(scope="module")
 def milli_run(fmu_dir, tmp_path_factory):

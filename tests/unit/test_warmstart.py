@@ -15,6 +15,7 @@ import pytest
 import shapely
 
 from messages.scenario import load_scenario, scenario_from_dict
+from planner.errors import PlannerConfigError
 from planner.method_b import Ellipse, fit_ellipse
 from planner.methods import Obstacle, World
 from planner.models import planning_model
@@ -133,7 +134,7 @@ def test_long_hulls_get_points_within_the_cap():
 
 def test_settings_are_checked():
     for bad in ({"clearance_m": -1.0}, {"max_growth": 0.0}, {"max_hull_points": 2}, {"travel_fraction": 1.5}):
-        with pytest.raises(Exception, match="MethodBSettings"):
+        with pytest.raises(PlannerConfigError, match="MethodBSettings"):
             MethodBSettings(**bad)
 
 

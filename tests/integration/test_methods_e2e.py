@@ -10,10 +10,6 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 S = ROOT / "scenarios"
 
 
-@pytest.fixture(scope="session")
-def fmu_dir(built_fmus):
-    return built_fmus["MilliAmpere"].parent
-
 
 def _run(fmu_dir, tmp_path, scenario, *args, rc):
     out = tmp_path / "run"
