@@ -9,6 +9,7 @@ COMMANDS = {
     "run": ("orchestrator.__main__", "run one scenario (the orchestrator)"),
     "controller": ("controller.__main__", "the DP controller participant"),
     "planner": ("planner.__main__", "the planner participant"),
+    "sensor": ("sensor.__main__", "the obstacle sensor participant (hidden and moving obstacles)"),
     "build-fmus": ("fmus.build", "build the vessel FMUs into build/fmus"),
 }
 

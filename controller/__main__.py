@@ -1,29 +1,19 @@
 """``python -m controller`` / ``berth controller``."""
 from __future__ import annotations
 
-import argparse
 import sys
 
-from messages.participant import add_participant_args, participant_args, setup_logging
+from messages.participant import participant_main
 
 
-def build_parser(prog: str = "berth controller") -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description="The DP controller participant of a Berth run.")
-    add_participant_args(p)
-    return p
+def _run():
+    from .process import main
+
+    return main
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    pargs = participant_args("controller", args)
-    setup_logging("controller", pargs.log_file)
-    from .process import main as run
-
-    try:
-        return run(pargs)
-    except TimeoutError as exc:
-        print(f"berth controller: {exc}", file=sys.stderr)
-        return 3
+    return participant_main("controller", "The DP controller participant of a Berth run.", _run, argv)
 
 
 if __name__ == "__main__":

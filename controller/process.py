@@ -21,7 +21,7 @@ import rerun as rr
 from fmus.params import load_vessel
 from messages.participant import Participant, ParticipantArgs, join_run
 from messages.recording import ENTITY
-from messages.types import Plan, ThrusterCommand, VesselState
+from messages.types import Plan, PlanAck, ThrusterCommand, VesselState
 
 from .dp import DPController, default_gains
 from .reference import PoseReference, TrajectoryReference
@@ -63,6 +63,7 @@ class ControllerLoop:
         self.planned = "planner" in sc.roles
         self.open_loop = sc.control.mode == "open_loop"
         self.plan_every = sc.steps_per_plan if self.planned else 0
+        self.sensor_every = sc.steps_per_sensor if sc.has_sensor else 0
         self.latency = sc.planner.latency_steps if self.planned else 0
         self.reference = None if self.planned else PoseReference(sc.dock.pose)
         self.plan: Plan | None = None
@@ -85,13 +86,20 @@ class ControllerLoop:
         if not self.planned:
             return None
         j = step - self.latency
-        return j if j >= 0 and j % self.plan_every == 0 else None
+        if j < 0:
+            return None
+        if j % self.plan_every == 0 or (self.sensor_every and j % self.sensor_every == 0):
+            return j
+        return None
 
     def is_duplicate(self, st: VesselState) -> bool:
         return self.last is not None and st.step <= self.last.step
 
-    def apply_plan(self, plan: Plan) -> None:
-        if self.plan is not None and plan.step < self.plan.step:
+    def apply_plan(self, plan: Plan | PlanAck) -> None:
+        """Track ``plan`` from now on (a PlanAck keeps the current plan)."""
+        if isinstance(plan, PlanAck):
+            return
+        if self.plan is not None and (plan.step < self.plan.step or plan.plan_id == self.plan.plan_id):
             return
         self.plan = plan
         self.plans_applied += 1
@@ -189,7 +197,8 @@ def run_participant(p: Participant) -> int:
     loop = ControllerLoop(p)
     states: queue.Queue = p.bus.subscribe_queue(p.bus.keys.state, VesselState)
     plans: queue.Queue = p.bus.subscribe_queue(p.bus.keys.plan, Plan)
-    pending: dict[int, Plan] = {}
+    p.bus.subscribe(p.bus.keys.plan_ack, PlanAck, plans.put)
+    pending: dict[int, Plan | PlanAck] = {}
     p.ready()
     _log.info("controller ready: run %s, pace %s, %g Hz, mode %s", p.run_info.run, p.run_info.pace, 1 / loop.dt,
               p.scenario.control.mode)
@@ -210,9 +219,10 @@ def run_participant(p: Participant) -> int:
     for st in p.incoming(states):
         if not p.lockstep:
             take_plans(None)
-            if pending:
-                loop.apply_plan(pending[max(pending)])
-                pending.clear()
+            newest = [m for m in pending.values() if isinstance(m, Plan)]
+            if newest:
+                loop.apply_plan(max(newest, key=lambda m: m.step))
+            pending.clear()
         elif st.step % loop.every == 0 and not loop.is_duplicate(st):
             need = loop.plan_needed(st.step)
             if need is not None:

@@ -6,6 +6,7 @@
 | ``state``           | orchestrator -> all         | VesselState                      |
 | ``command``         | controller -> orchestrator  | ThrusterCommand                  |
 | ``plan``            | planner -> controller, all  | Plan                             |
+| ``plan_ack``        | planner -> controller       | PlanAck (plan kept at an instant)|
 | ``obstacles``       | sensor -> planner           | Obstacles                        |
 | ``event``           | anyone -> all               | Event                            |
 | ``rrd/<role>``      | participant -> orchestrator | RecordingSegment (Rerun bytes)   |
@@ -59,6 +60,10 @@ class RunKeys:
     @property
     def plan(self) -> str:
         return f"{self.prefix}/plan"
+
+    @property
+    def plan_ack(self) -> str:
+        return f"{self.prefix}/plan_ack"
 
     @property
     def obstacles(self) -> str:

@@ -24,7 +24,8 @@ from .recording import Recorder, bus_sink
 from .scenario import Scenario, scenario_from_dict
 from .types import Event, ParticipantInfo, RunInfo
 
-__all__ = ["ParticipantArgs", "add_participant_args", "participant_args", "Participant", "join_run", "setup_logging"]
+__all__ = ["ParticipantArgs", "add_participant_args", "participant_args", "Participant", "join_run", "setup_logging",
+           "participant_main"]
 
 
 @dataclass(frozen=True)
@@ -165,3 +166,21 @@ def join_run(args: ParticipantArgs, log: logging.Logger | None = None) -> Partic
     bus.watch_alive(on_alive, "orchestrator")
     bus.subscribe(bus.keys.event, Event, on_event)
     return p
+
+
+def participant_main(role: str, description: str, run, argv: list[str] | None = None) -> int:
+    """The ``main`` of a participant command: parse the shared options, set up logging, ``run(args)``.
+
+    ``run`` is imported lazily by the caller's module so that ``--help`` stays fast.
+    """
+    import sys
+
+    parser = argparse.ArgumentParser(prog=f"berth {role}", description=description)
+    add_participant_args(parser)
+    pargs = participant_args(role, parser.parse_args(argv))
+    setup_logging(role, pargs.log_file)
+    try:
+        return run()(pargs)
+    except TimeoutError as exc:
+        print(f"berth {role}: {exc}", file=sys.stderr)
+        return 3

@@ -84,7 +84,10 @@ class ObstacleConfig:
     kind: str = "known"
     """known (on the map from the start) | hidden (revealed by the sensor) | moving."""
     velocity: Point = (0.0, 0.0)
-    """Constant velocity of a moving obstacle, m/s, NED."""
+    """Constant velocity of a moving obstacle, m/s, NED (from ``polygon`` at t = 0)."""
+    path: tuple[tuple[float, float, float], ...] = ()
+    """Or a piecewise-linear path of a moving obstacle: [t (s), dx (m), dy (m)] offsets of ``polygon`` at sim
+    times, increasing in t; held before the first and after the last."""
     name: str = ""
 
 
@@ -122,6 +125,9 @@ class PlannerConfig:
     """ipopt | fatrop"""
     latency_steps: int = 0
     """In lockstep: a plan made from step k takes effect at step k + latency_steps."""
+    dynamic_obstacles: str = "wait"
+    """Moving obstacles: wait (stop and hold while one crosses the plan, thesis 4.3) | predict (its predicted
+    positions enter the OCP as time-varying constraints)."""
     max_iterations: int = 1000
     """Solver iteration limit per plan; a plan that hits it counts as a failed solve."""
     max_solve_time_s: float = 20.0
@@ -207,11 +213,22 @@ class Scenario:
         return int(math.floor(self.run.max_time_s / self.run.step_s + 1e-9))
 
     @property
+    def steps_per_sensor(self) -> int:
+        return int(round(1.0 / (self.sensor.rate_hz * self.run.step_s)))
+
+    @property
+    def has_sensor(self) -> bool:
+        """A sensor participant reveals hidden and moving obstacles."""
+        return self.planner.method != "none" and any(o.kind != "known" for o in self.obstacles)
+
+    @property
     def roles(self) -> tuple[str, ...]:
         """The participant processes this scenario needs."""
         roles = ["controller"]
         if self.planner.method != "none":
             roles.append("planner")
+        if self.has_sensor:
+            roles.append("sensor")
         return tuple(roles)
 
 
@@ -363,6 +380,7 @@ def _validate(sc: Scenario) -> Scenario:
     _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
     _choice(src, "control.mode", sc.control.mode, CONTROL_MODES)
     _choice(src, "run.pace", sc.run.pace, PACES)
+    _choice(src, "planner.dynamic_obstacles", sc.planner.dynamic_obstacles, ("wait", "predict"))
     for key, value in (
         ("run.step_s", sc.run.step_s),
         ("run.max_time_s", sc.run.max_time_s),
@@ -414,6 +432,14 @@ def _validate(sc: Scenario) -> Scenario:
         if round(r) % int(round(ratio)) != 0:
             raise ScenarioError(f"{src}: planner.period_s = {sc.planner.period_s} must be a whole number of control "
                                 f"periods (1 / control.rate_hz = {1 / sc.control.rate_hz:g} s)")
+    if sc.has_sensor:
+        rs = 1.0 / (sc.sensor.rate_hz * sc.run.step_s)
+        if abs(rs - round(rs)) > 1e-6 or round(rs) % int(round(ratio)) != 0:
+            raise ScenarioError(f"{src}: sensor.rate_hz = {sc.sensor.rate_hz} must give a period that is a whole "
+                                f"number of control periods (1 / control.rate_hz)")
+        if round(sc.planner.period_s / sc.run.step_s) % round(rs) != 0:
+            raise ScenarioError(f"{src}: planner.period_s must be a whole number of sensor periods "
+                                f"(1 / sensor.rate_hz = {1 / sc.sensor.rate_hz:g} s)")
     if sc.control.mode == "open_loop" and sc.planner.method == "none":
         raise ScenarioError(
             f"{src}: control.mode = 'open_loop' replays a plan, but planner.method = 'none'; set a method"
@@ -446,8 +472,15 @@ def _validate(sc: Scenario) -> Scenario:
             raise ScenarioError(f"{src}: {key}.polygon must be convex; split a non-convex obstacle into convex parts")
         if ob.kind != "moving" and not harbor.contains(poly):
             raise ScenarioError(f"{src}: {key}.polygon is not inside harbor.polygon; move it or enlarge the harbor")
-        if ob.kind == "moving" and ob.velocity == (0.0, 0.0):
-            raise ScenarioError(f"{src}: {key} is 'moving' but has no velocity; set velocity = [vx, vy] (m/s)")
+        if ob.kind == "moving" and ob.velocity == (0.0, 0.0) and not ob.path:
+            raise ScenarioError(f"{src}: {key} is 'moving' but has no velocity or path; set velocity = [vx, vy] "
+                                "(m/s) or path = [[t, dx, dy], ...]")
+        if ob.kind != "moving" and (ob.velocity != (0.0, 0.0) or ob.path):
+            raise ScenarioError(f"{src}: {key} has a velocity or path but kind = {ob.kind!r}; use kind = 'moving'")
+        if ob.path and ob.velocity != (0.0, 0.0):
+            raise ScenarioError(f"{src}: {key} has both velocity and path; give one")
+        if any(b[0] <= a[0] for a, b in zip(ob.path, ob.path[1:])):
+            raise ScenarioError(f"{src}: {key}.path times must increase")
         obstacles.append((key, ob, poly))
 
     from fmus.params import load_vessel

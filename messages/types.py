@@ -24,6 +24,7 @@ __all__ = [
     "RunInfo",
     "ObstacleTrack",
     "Obstacles",
+    "PlanAck",
     "MESSAGE_TYPES",
 ]
 
@@ -203,7 +204,18 @@ class Obstacles:
     tracks: tuple[ObstacleTrack, ...] = ()
 
 
+@dataclass(frozen=True)
+class PlanAck:
+    """The planner's answer at a sensor instant where it kept its plan (no new Plan): plan ``plan_id`` stays."""
+
+    TYPE = "plan_ack"
+    step: int
+    t: float
+    plan_id: int
+
+
 MESSAGE_TYPES = {
     cls.TYPE: cls
-    for cls in (VesselState, ThrusterCommand, Plan, Event, ParticipantInfo, RunInfo, ObstacleTrack, Obstacles)
+    for cls in (VesselState, ThrusterCommand, Plan, Event, ParticipantInfo, RunInfo, ObstacleTrack, Obstacles,
+                PlanAck)
 }

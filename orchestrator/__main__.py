@@ -35,6 +35,8 @@ def build_parser(prog: str = "berth run") -> argparse.ArgumentParser:
     p.add_argument("--no-spawn", action="store_true", help="do not start the participants; wait for them")
     p.add_argument("--method", default=None, help="override planner.method")
     p.add_argument("--fmu", default=None, help="override vessel.fmu (the plant FMU)")
+    p.add_argument("--dynamic-obstacles", choices=("wait", "predict"), default=None,
+                   help="override planner.dynamic_obstacles (moving obstacles: stop-and-wait or predict)")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="override run.max_time_s")
     add_zenoh_args(p)
     return p
@@ -50,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     opts = RunOptions(
         scenario=args.scenario, out_dir=args.out, run_id=args.run_id, pace=pace, realtime_factor=factor,
         spawn=not args.no_spawn, listen=listen, zenoh=replace(zopts, listen=zopts.listen[1:]),
-        method=args.method, fmu=args.fmu, max_time_s=args.max_time,
+        method=args.method, fmu=args.fmu, max_time_s=args.max_time, dynamic_obstacles=args.dynamic_obstacles,
     )
     return run_main(opts)
 

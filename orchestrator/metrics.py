@@ -39,12 +39,14 @@ def _penetration(a: np.ndarray, b_poly: Polygon) -> float:
 
 
 def clearance(times: np.ndarray, eta: np.ndarray, hull: np.ndarray, harbor: Polygon,
-              obstacles: list[tuple[Polygon, tuple[float, float]]] = ()) -> tuple[np.ndarray, list[str]]:
+              obstacles=()) -> tuple[np.ndarray, list[str]]:
     """Signed clearance (m) per sample and what it was measured against (``land`` or ``obstacle[i]``).
 
-    ``obstacles`` are (polygon at t = 0, velocity (m/s)); a moving obstacle is translated to each sample's
-    sim time before the comparison.
+    ``obstacles``: scenario ``ObstacleConfig``s; a moving one is placed at each sample's sim time (its
+    ground truth, ``messages.world``) before the comparison, so hull and obstacle are compared at the same
+    instant.
     """
+    from messages.world import obstacle_polygon_at
     verts = hull_vertices(eta, hull)
     hulls = shapely.polygons(verts)
     n = len(times)
@@ -59,11 +61,11 @@ def clearance(times: np.ndarray, eta: np.ndarray, hull: np.ndarray, harbor: Poly
             outside = ~shapely.contains_xy(harbor, verts[i, :, 0], verts[i, :, 1])
             depth = shapely.distance(shapely.points(verts[i][outside]), harbor).max() if outside.any() else 1e-9
             best[i] = -max(float(depth), 1e-9)
-    for k, (poly, vel) in enumerate(obstacles):
-        if vel == (0.0, 0.0):
-            polys = np.full(n, poly, dtype=object)
+    for k, ob in enumerate(obstacles):
+        if ob.kind != "moving":
+            polys = np.full(n, Polygon(ob.polygon), dtype=object)
         else:
-            polys = np.array([shapely.affinity.translate(poly, vel[0] * t, vel[1] * t) for t in times], dtype=object)
+            polys = shapely.polygons(np.stack([obstacle_polygon_at(ob, t) for t in times]))
         d = shapely.distance(hulls, polys)
         hit = shapely.intersects(hulls, polys)
         for i in np.nonzero(hit)[0]:

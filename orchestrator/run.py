@@ -42,6 +42,7 @@ from messages.recording import (ENTITY, Recorder, default_blueprint, file_sink, 
                                 parse_segment_attachment)
 from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_overrides
 from messages.types import Event, Plan, RunInfo, ThrusterCommand, VesselState
+from messages.world import obstacle_polygon_at
 
 from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantError, StartupError
 from .metrics import DockMonitor, clearance, hull_vertices, percentiles
@@ -85,6 +86,8 @@ class RunOptions:
     fmu: str | None = None
     """Override vessel.fmu."""
     max_time_s: float | None = None
+    dynamic_obstacles: str | None = None
+    """Override planner.dynamic_obstacles (wait | predict)."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -238,9 +241,10 @@ class _Run:
         rec, sc = self.recorder, self.sc
         rec.rec.send_blueprint(default_blueprint())
         rec.log(ENTITY.harbor, rr.LineStrips2D([_closed(sc.harbor.polygon)], colors=[[40, 120, 200]]), static=True)
+        colors = {"known": [200, 60, 40], "hidden": [150, 60, 150]}
         for i, ob in enumerate(sc.obstacles):
             if ob.kind != "moving":
-                rec.log(f"{ENTITY.obstacles}/{i}", rr.LineStrips2D([_closed(ob.polygon)], colors=[[200, 60, 40]]),
+                rec.log(f"{ENTITY.obstacles}/{i}", rr.LineStrips2D([_closed(ob.polygon)], colors=[colors[ob.kind]]),
                         static=True)
         dock = hull_vertices(np.array([sc.dock.pose]), self.params.hull)[0]
         rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[[60, 180, 60]]), static=True)
@@ -276,6 +280,10 @@ class _Run:
         dpsi = np.degrees(np.abs((eta[:, 2] - self.sc.dock.pose[2] + np.pi) % (2 * np.pi) - np.pi))
         self.recorder.send_columns(f"{ENTITY.error}/position_m", tc, rr.Scalars.columns(scalars=np.hypot(dx, dy)))
         self.recorder.send_columns(f"{ENTITY.error}/heading_deg", tc, rr.Scalars.columns(scalars=dpsi))
+        for i, ob in enumerate(self.sc.obstacles):
+            if ob.kind == "moving":  # ground truth, at every step
+                strips = [_closed(obstacle_polygon_at(ob, ti)) for ti in t]
+                self.recorder.send_columns(f"{ENTITY.obstacles}/{i}", tc, rr.LineStrips2D.columns(strips=strips))
         start = max(lo - 1, 0)
         track = np.asarray(s.eta[start:hi])[:, :2]
         self.recorder.set_time(t[-1])
@@ -405,6 +413,25 @@ class _Run:
             self._handle(item)
 
     # -- summary ----------------------------------------------------------------------------------
+    def obstacle_block(self) -> dict:
+        """Detections, replans and waits, from the run's events (issue 6)."""
+        ev = self.events
+        reasons: dict[str, int] = {}
+        for e in ev:
+            if e["kind"] == "replan":
+                r = (e.get("data") or {}).get("reason", "other")
+                reasons[r] = reasons.get(r, 0) + 1
+        waits = [e for e in ev if e["kind"] == "wait"]
+        resumes = [e for e in ev if e["kind"] == "resume"]
+        wait_time = sum(float((e.get("data") or {}).get("waited_s", 0.0)) for e in resumes)
+        if len(waits) > len(resumes):  # still waiting at the end
+            wait_time += self.k * self.h - waits[-1]["t"]
+        return {
+            "detections": sum(1 for e in ev if e["kind"] == "detection"),
+            "replans": {"count": sum(reasons.values()), "reasons": reasons},
+            "waits": {"count": len(waits), "total_s": wait_time},
+        }
+
     def planner_block(self) -> dict | None:
         if "planner" not in self.sc.roles:
             return None
@@ -433,9 +460,8 @@ class _Run:
         eta = np.asarray(s.eta) if s.eta else np.zeros((0, 3))
         nu = np.asarray(s.nu) if s.nu else np.zeros((0, 3))
         harbor = Polygon(sc.harbor.polygon)
-        obstacles = [(Polygon(o.polygon), o.velocity if o.kind == "moving" else (0.0, 0.0)) for o in sc.obstacles]
         if len(t):
-            clear, what = clearance(t, eta, self.params.hull, harbor, obstacles)
+            clear, what = clearance(t, eta, self.params.hull, harbor, sc.obstacles)
             i = int(np.argmin(clear))
             min_clear, min_what, min_t = float(clear[i]), what[i], float(t[i])
             pos_err = float(math.hypot(eta[-1, 0] - sc.dock.pose[0], eta[-1, 1] - sc.dock.pose[1]))
@@ -483,6 +509,7 @@ class _Run:
                                  for k, v in percentiles(self.overheads).items()},
             "participants": participants,
             "planner": self.planner_block(),
+            **self.obstacle_block(),
             "events": self.events,
             "exit_reason": self.exit_reason,
             "failure": self.failure,
@@ -514,6 +541,8 @@ def main(opts: RunOptions) -> int:
         overrides = {}
         if opts.method:
             overrides["planner"] = {"method": opts.method}
+        if opts.dynamic_obstacles:
+            overrides.setdefault("planner", {})["dynamic_obstacles"] = opts.dynamic_obstacles
         if opts.pace:
             overrides.setdefault("run", {})["pace"] = opts.pace
         if overrides:

@@ -19,7 +19,7 @@ import rerun as rr
 
 from messages.participant import Participant, ParticipantArgs, join_run
 from messages.recording import ENTITY
-from messages.types import Plan, VesselState
+from messages.types import Obstacles, Plan, PlanAck, VesselState
 
 from .methods import Obstacle, PlanOutcome, World, make_method, state_vector
 from .models import planning_model
@@ -63,12 +63,46 @@ class PlannerLoop:
         self.world = World(harbor=np.asarray(sc.harbor.polygon, dtype=float), dock=np.asarray(sc.dock.pose),
                            obstacles=obstacles)
         self.every = sc.steps_per_plan
+        self.sensor_every = sc.steps_per_sensor if sc.has_sensor else 0
+        self._static_ids = {o.id for o in obstacles}
         self.plan_id = 0
         self.last: Plan | None = None
         self.last_good: OCPResult | None = None
 
     def due(self, st: VesselState) -> bool:
         return st.step % self.every == 0
+
+    def sensor_instant(self, step: int) -> bool:
+        return bool(self.sensor_every) and step % self.sensor_every == 0
+
+    def update_world(self, obs: Obstacles) -> list[str]:
+        """Merge a sensor message into the world; returns what changed the map (new static obstacles).
+
+        Static detections are kept for good and bump ``World.version``; moving obstacles are replaced by the
+        latest sighting (their polygon at the message time and velocity) without a version bump.
+        """
+        from dataclasses import replace
+
+        static = [o for o in self.world.obstacles if not o.moving]
+        changes = []
+        moving = []
+        for tr in obs.tracks:
+            if tr.kind == "moving":
+                moving.append(Obstacle(tr.id, np.asarray(tr.polygon, dtype=float), tuple(tr.velocity), tr.t))
+            elif tr.id not in self._static_ids:
+                self._static_ids.add(tr.id)
+                static.append(Obstacle(tr.id, np.asarray(tr.polygon, dtype=float)))
+                changes.append(f"obstacle {tr.id} ({tr.kind}) detected")
+        self.world = replace(self.world, obstacles=tuple(static) + tuple(moving),
+                             version=self.world.version + (1 if changes else 0))
+        return changes
+
+    def wants_replan(self, st: VesselState) -> bool:
+        check = getattr(self.method, "wants_replan", None)
+        if check is None:
+            return False
+        x0 = state_vector(self.model, st.eta, st.nu, st.extras)
+        return bool(check(st.t, x0, self.world))
 
     def on_state(self, st: VesselState, force: bool = False) -> _Decision | None:
         """The plan for ``st`` at a planning instant (or any state when ``force``, in realtime)."""
@@ -127,20 +161,71 @@ class PlannerLoop:
 def run_participant(p: Participant) -> int:
     loop = PlannerLoop(p)
     states: queue.Queue = p.bus.subscribe_queue(p.bus.keys.state, VesselState)
+    sightings: queue.Queue = p.bus.subscribe_queue(p.bus.keys.obstacles, Obstacles)
     p.ready()
     _log.info("planner ready: run %s, method %s, every %d steps", p.run_info.run, loop.method.name, loop.every)
     next_step = 0
+    answered: tuple[int, object] | None = None  # (step, Plan | PlanAck): the answer to re-send for a re-sent state
+    early: dict[int, Obstacles] = {}
+
+    def sighting_for(step: int) -> Obstacles | None:
+        """Lockstep: block until the sensor's message of ``step``; realtime: the newest one, if any."""
+        newest = None
+        while True:
+            if p.lockstep and step in early:
+                return early.pop(step)
+            try:
+                msg = sightings.get(timeout=0.2) if p.lockstep else sightings.get_nowait()
+            except queue.Empty:
+                if not p.lockstep:
+                    return newest
+                if p.should_stop():
+                    return None
+                continue
+            if p.lockstep:
+                early[msg.step] = msg
+            elif newest is None or msg.step > newest.step:
+                newest = msg
+
     for st in p.incoming(states):
-        if not p.lockstep and st.step < next_step:
+        if p.lockstep and not (loop.due(st) or loop.sensor_instant(st.step)):
+            continue  # in lockstep the planner answers exactly the instants the controller waits for
+        if answered is not None and st.step <= answered[0]:
+            if p.lockstep and st.step == answered[0]:
+                msg = answered[1]
+                p.bus.publish(p.bus.keys.plan if isinstance(msg, Plan) else p.bus.keys.plan_ack, msg)
             continue
-        # realtime: plan from the newest state at or after the planning instant
-        decision = loop.on_state(st, force=not p.lockstep)
-        if decision is None:
-            continue
-        for kind, message, data in decision.events:
-            p.event(st.step, st.t, kind, message, **data)
-        p.bus.publish(p.bus.keys.plan, decision.plan)
-        next_step = (decision.plan.step // loop.every + 1) * loop.every
+        sensor_now = loop.sensor_instant(st.step) if p.lockstep else bool(loop.sensor_every)
+        changes: list[str] = []
+        if sensor_now:
+            obs = sighting_for(st.step)
+            if obs is None and p.lockstep:
+                break
+            if obs is not None:
+                changes = loop.update_world(obs)
+        periodic = loop.due(st) if p.lockstep else st.step >= next_step
+        dynamic = not periodic and sensor_now and loop.wants_replan(st)
+        if periodic or changes or dynamic:
+            decision = loop.on_state(st, force=True)
+            events = list(decision.events)
+            reason = "detection" if changes else ("dynamic_obstacle" if dynamic else None)
+            if reason is not None:
+                why = "; ".join(changes) if changes else "moving obstacle"
+                mine = [i for i, e in enumerate(events) if e[0] == "replan"]
+                if mine:  # the method explained its replan: tag it rather than count it twice
+                    kind, message, data = events[mine[0]]
+                    events[mine[0]] = (kind, f"{why}: {message}", {**data, "reason": reason})
+                else:
+                    events.insert(0, ("replan", why, {"reason": reason}))
+            for kind, message, data in events:
+                p.event(st.step, st.t, kind, message, **data)
+            p.bus.publish(p.bus.keys.plan, decision.plan)
+            answered = (st.step, decision.plan)
+            next_step = (decision.plan.step // loop.every + 1) * loop.every
+        elif sensor_now and p.lockstep:
+            ack = PlanAck(step=st.step, t=st.t, plan_id=loop.plan_id)
+            p.bus.publish(p.bus.keys.plan_ack, ack)
+            answered = (st.step, ack)
     _log.info("planner stopping: %s", p.end_reason)
     summary = {"method": loop.method.name, "plans": loop.plan_id, **loop.method.summary()}
     p.event(loop.last.step if loop.last else 0, loop.last.t if loop.last else 0.0, "info", "planner summary",

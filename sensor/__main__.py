@@ -1,0 +1,20 @@
+"""``python -m sensor`` / ``berth sensor``."""
+from __future__ import annotations
+
+import sys
+
+from messages.participant import participant_main
+
+
+def _run():
+    from .process import main
+
+    return main
+
+
+def main(argv: list[str] | None = None) -> int:
+    return participant_main("sensor", "The obstacle sensor participant of a Berth run: reveals hidden and moving obstacles.", _run, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
