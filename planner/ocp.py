@@ -13,8 +13,10 @@ by direct collocation (section 2.4.3): N intervals of length h = T/N, a Lagrange
 Legendre (or Radau) points per interval, piecewise-constant controls, the running cost by the collocation
 quadrature. The pieces are pluggable: the dynamics model (``planner.models``), the objective
 (``PseudoHuberObjective`` eq. 3.2.27-3.2.29, ``QuadraticRankObjective`` eq. 3.2.30-3.2.32), the spatial
-constraints (``HalfSpaceConstraint``, ``EllipseConstraint``) and the initial guess (``line_guess``,
-``hold_guess``, ``initial_guess_from_path``, ``shift``).
+constraints (``HalfSpaceConstraint``, ``EllipseConstraint``, and ``MovingEllipseConstraint`` for predicted
+moving obstacles: an ellipse whose centre is a parameter at every interval boundary, so node k sees the
+obstacle where it will be at t0 + k h) and the initial guess (``line_guess``, ``hold_guess``,
+``initial_guess_from_path``, ``shift``).
 
 Everything that changes between replans is a parameter of one compiled NLP: the initial state (through the
 variable bounds), the goal pose, the weights, the polygon (padded to ``max_halfspaces`` rows, padding rows
@@ -61,6 +63,8 @@ __all__ = [
     "HalfSpaceConstraint",
     "EllipseConstraint",
     "Ellipse",
+    "MovingEllipseConstraint",
+    "MovingEllipse",
     "InitialGuess",
     "OCPResult",
     "DockingOCP",
@@ -437,6 +441,127 @@ class EllipseConstraint:
 
     def __repr__(self) -> str:
         return f"EllipseConstraint(max_count={self.max_count}, eps={self.eps})"
+
+
+@dataclass(frozen=True, eq=False)
+class MovingEllipse:
+    """An elliptic obstacle that moves over the horizon: its centre at every interval boundary t0 + k h
+    (k = 0..N), shape (N+1, 2) (m), fixed semi-axes x_a, y_a (m) and rotation (rad, as ``Ellipse``)."""
+
+    centers: np.ndarray
+    a: float
+    b: float
+    angle: float = 0.0
+
+    def __post_init__(self):
+        c = np.asarray(self.centers, dtype=float)
+        if c.ndim != 2 or c.shape[1] != 2 or not np.all(np.isfinite(c)):
+            raise PlannerConfigError(f"MovingEllipse.centers must be finite (N+1, 2) metres, got shape {c.shape}")
+        object.__setattr__(self, "centers", c)
+        if not (self.a > 0 and self.b > 0):
+            raise PlannerConfigError(f"MovingEllipse semi-axes must be positive, got a={self.a}, b={self.b}")
+
+    @classmethod
+    def constant_velocity(cls, center, velocity, times, a: float, b: float, angle: float = 0.0) -> MovingEllipse:
+        """Centres ``center + velocity * times`` for ``times`` (s) after the instant ``center`` holds."""
+        ts = np.asarray(times, dtype=float).ravel()
+        c = np.asarray(center, dtype=float)[None, :2] + ts[:, None] * np.asarray(velocity, dtype=float)[None, :2]
+        return cls(c, float(a), float(b), float(angle))
+
+    def level(self, points, k: int) -> np.ndarray:
+        """(x'/x_a)^2 + (y'/y_a)^2 of world points (m, 2) against the ellipse at boundary k: < 1 inside."""
+        d = np.atleast_2d(np.asarray(points, dtype=float)) - self.centers[k]
+        c, s = math.cos(self.angle), math.sin(self.angle)
+        return ((c * d[:, 0] + s * d[:, 1]) / self.a) ** 2 + ((-s * d[:, 0] + c * d[:, 1]) / self.b) ** 2
+
+
+class MovingEllipseConstraint:
+    """Hull vertices outside elliptic obstacles whose centres move over the horizon (eq. 3.2.21 with a time-varying
+    centre): at the point of interval k + tau (tau in [0, 1], a boundary or a collocation point)
+    -log(q(v_i - o_e(t0 + (k + tau) h)) + eps) + log(1 + eps) - s <= 0, the centre linear between boundaries
+    (exact for a constant-velocity prediction).
+
+    Parameters per slot: [x_a, y_a, angle, active] and the centre at each of the N+1 boundaries; unused slots
+    have active = 0 and give the strictly inactive row -1 - s <= 0. Hard (slack fixed at 0) unless
+    ``OCPSettings.ellipse_slack``, as ``EllipseConstraint``. ``intervals``: N; None binds it to the OCP's N when
+    a ``DockingOCP`` is built with this piece. Keyword in ``DockingOCP.solve``:
+    ``spatial={"moving_ellipses": [MovingEllipse, ...]}``.
+    """
+
+    key = "moving_ellipses"
+    time_varying = True
+    """``DockingOCP`` calls ``expr_at(points, p, s, node)`` with the node's position k + tau in intervals."""
+
+    def __init__(self, max_count: int = 1, eps: float = 1e-3, intervals: int | None = None):
+        if int(max_count) < 1:
+            raise PlannerConfigError(f"MovingEllipseConstraint.max_count must be >= 1, got {max_count}")
+        if not eps > 0:
+            raise PlannerConfigError(f"MovingEllipseConstraint.eps must be > 0, got {eps}")
+        self.max_count = int(max_count)
+        self.eps = float(eps)
+        self.intervals: int | None = None
+        if intervals is not None:
+            self.bind(intervals)
+
+    def bind(self, intervals: int) -> None:
+        """Fix N (the OCP's interval count); a piece serves one OCP grid."""
+        n = int(intervals)
+        if n != intervals or n < 1:
+            raise PlannerConfigError(f"MovingEllipseConstraint.intervals must be an integer >= 1, got {intervals!r}")
+        if self.intervals is not None and self.intervals != n:
+            raise PlannerConfigError(f"this MovingEllipseConstraint is bound to N={self.intervals}, not N={n}; make "
+                                     "one piece per OCP")
+        self.intervals = n
+
+    @property
+    def n_params(self) -> int:
+        if self.intervals is None:
+            raise PlannerConfigError("MovingEllipseConstraint has no interval count yet; pass intervals= or build a "
+                                     "DockingOCP with it")
+        return self.max_count * (4 + 2 * (self.intervals + 1))
+
+    def pack(self, items) -> np.ndarray:
+        n, nb = self.max_count, self.n_params // self.max_count // 2 - 2
+        shape = np.tile([1.0, 1.0, 0.0, 0.0], (n, 1))
+        cx, cy = np.zeros((n, nb)), np.zeros((n, nb))
+        items = [] if items is None else list(items)
+        if len(items) > n:
+            raise PlannerConfigError(f"{len(items)} moving ellipses but the OCP was built for {n}; build it with "
+                                     f"MovingEllipseConstraint(max_count={len(items)})")
+        for i, e in enumerate(items):
+            if not isinstance(e, MovingEllipse):
+                raise PlannerConfigError(f"moving ellipse {i} must be a planner.ocp.MovingEllipse, got {e!r}")
+            if e.centers.shape != (nb, 2):
+                raise PlannerConfigError(f"moving ellipse {i} has {len(e.centers)} centres; this OCP needs one per "
+                                         f"interval boundary, {nb}")
+            shape[i] = [e.a, e.b, e.angle, 1.0]
+            cx[i], cy[i] = e.centers[:, 0], e.centers[:, 1]
+        return np.concatenate([shape.T.ravel(), cx.ravel(), cy.ravel()])
+
+    def expr(self, points: ca.SX, p: ca.SX, s: ca.SX) -> ca.SX:
+        raise PlannerConfigError("MovingEllipseConstraint is time-varying: the OCP calls expr_at with the node")
+
+    def expr_at(self, points: ca.SX, p: ca.SX, s: ca.SX, node: float) -> ca.SX:
+        """Rows (<= 0) for world points (2, n_vertices) at ``node`` = k + tau intervals from t0."""
+        n, nb = self.max_count, self.intervals + 1
+        xa, ya, ang, act = (p[i * n : (i + 1) * n] for i in range(4))
+        cx, cy = p[4 * n : 4 * n + n * nb], p[4 * n + n * nb : 4 * n + 2 * n * nb]
+        k = min(int(math.floor(node)), nb - 2)
+        tau = float(node) - k
+        rows = []
+        for e in range(n):
+            ox = (1 - tau) * cx[e * nb + k] + tau * cx[e * nb + k + 1]
+            oy = (1 - tau) * cy[e * nb + k] + tau * cy[e * nb + k + 1]
+            c, sn = ca.cos(ang[e]), ca.sin(ang[e])
+            for i in range(points.shape[1]):
+                dx, dy = points[0, i] - ox, points[1, i] - oy
+                ex, ey = (c * dx + sn * dy) / xa[e], (-sn * dx + c * dy) / ya[e]
+                h_e = -ca.log(ex**2 + ey**2 + self.eps) + math.log(1 + self.eps)
+                rows.append(act[e] * h_e - (1 - act[e]) - s)
+        return ca.vertcat(*rows)
+
+    def __repr__(self) -> str:
+        return f"MovingEllipseConstraint(max_count={self.max_count}, eps={self.eps}, intervals={self.intervals})"
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -846,6 +971,9 @@ class DockingOCP:
             if self.settings.max_ellipses > 0:
                 spatial.append(EllipseConstraint(self.settings.max_ellipses, self.settings.ellipse_eps))
         self.spatial = tuple(spatial)
+        for c in self.spatial:
+            if hasattr(c, "bind"):  # pieces with per-boundary parameters take the grid size
+                c.bind(self.settings.intervals)
         keys = [c.key for c in self.spatial]
         if len(set(keys)) != len(keys):
             raise PlannerConfigError(f"spatial constraint keys must be unique, got {keys}")
@@ -874,9 +1002,11 @@ class DockingOCP:
             R = ca.vertcat(ca.horzcat(ca.cos(x[2]), -ca.sin(x[2])), ca.horzcat(ca.sin(x[2]), ca.cos(x[2])))
             return ca.mtimes(R, hull) + ca.repmat(x[0:2], 1, hull.shape[1])
 
-        def spatial_rows(x, s):
+        def spatial_rows(x, s, node):
+            # node: the point's position k + tau in intervals, for time-varying pieces
             pts = vertices(x)
-            return [c.expr(pts, sp_params[i], s[i]) for i, c in enumerate(self.spatial)]
+            return [c.expr_at(pts, sp_params[i], s[i], node) if getattr(c, "time_varying", False)
+                    else c.expr(pts, sp_params[i], s[i]) for i, c in enumerate(self.spatial)]
 
         w, lbw, ubw = [], [], []
         g, lbg, ubg, eq = [], [], [], []
@@ -930,16 +1060,18 @@ class DockingOCP:
             gu, gu_lb, gu_ub = m.control_constraints(u_phys)
             add_con(gu, gu_lb, gu_ub)
             if Sk is not None:
-                pts = ([Xk * xs] if k > 0 else []) + ([nd * xs for nd in Xc] if st.spatial_at_collocation else [])
-                for xpt in pts:
-                    for row in spatial_rows(xpt, [Sk[i] for i in range(ns)]):
+                pts = ([(Xk * xs, float(k))] if k > 0 else []) + \
+                    ([(nd * xs, k + float(self.tau_root[j + 1])) for j, nd in enumerate(Xc)]
+                     if st.spatial_at_collocation else [])
+                for xpt, node in pts:
+                    for row in spatial_rows(xpt, [Sk[i] for i in range(ns)], node):
                         add_con(row, -np.inf, 0.0)
                 J += self.h * k_s * ca.sum1(Sk)
             Xk = Xn
             ix.append(add_var(Xn, x_lb_s, x_ub_s))
         SN = ca.SX.sym(f"s_{N}", ns)
         islack.append(add_var(SN, np.zeros(ns), np.full(ns, np.inf)))
-        for row in spatial_rows(Xk * xs, [SN[i] for i in range(ns)]):
+        for row in spatial_rows(Xk * xs, [SN[i] for i in range(ns)], float(N)):
             add_con(row, -np.inf, 0.0)
         J += self.h * k_s * ca.sum1(SN)
 
@@ -1022,14 +1154,15 @@ class DockingOCP:
         return w0
 
     def solve(self, x0, goal, polygon=None, ellipses=None, warm_start: OCPResult | InitialGuess | None = None,
-              *, weights=None, t0: float = 0.0) -> OCPResult:
+              *, weights=None, t0: float = 0.0, spatial: Mapping[str, Any] | None = None) -> OCPResult:
         """Plan from state ``x0`` (nx,) at time ``t0`` (s) towards ``goal`` = (x, y, psi) (m, m, rad).
 
         ``polygon``: the convex region the hull must stay in, as (A, b), a shapely Polygon or a vertex list;
         ``ellipses``: obstacles (``Ellipse`` or (x, y, a, b[, angle])), needs ``max_ellipses > 0``;
         ``warm_start``: a previous ``OCPResult`` of this OCP (exact primal restart), an ``InitialGuess``
         (e.g. ``shift(prev, dt)`` or ``initial_guess_from_path(...)``), or None for ``self.guess``;
-        ``weights``: override the objective's weights for this solve.
+        ``weights``: override the objective's weights for this solve;
+        ``spatial``: data for further pieces by key, e.g. ``{"moving_ellipses": [MovingEllipse, ...]}``.
 
         Never raises for an infeasible or unconverged problem: check ``result.success``/``result.status``.
         Raises PlannerConfigError for wrong shapes or data that do not fit the built problem.
@@ -1038,16 +1171,21 @@ class DockingOCP:
         x0 = _check_x0(m, x0)
         goal = _check_pose(goal).copy()
         goal[2] = x0[2] + float(wrap_to_pi(goal[2] - x0[2]))
+        extra = dict(spatial) if spatial is not None else {}
         spatial = {}
         if polygon is not None:
             spatial["polygon"] = polygon
         if ellipses is not None and len(ellipses):
             spatial["ellipses"] = ellipses
+        for key, value in extra.items():
+            if key in spatial:
+                raise PlannerConfigError(f"spatial data {key!r} given twice (keyword and spatial=)")
+            spatial[key] = value
         p = self.parameters(goal, weights, **spatial)
         lbw, ubw = self._lbw.copy(), self._ubw.copy()
         lbw[self._ix[0]] = ubw[self._ix[0]] = x0 / m.x_scale
         for i, piece in enumerate(self.spatial):
-            soft = st.ellipse_slack if isinstance(piece, EllipseConstraint) else st.slack
+            soft = st.ellipse_slack if isinstance(piece, (EllipseConstraint, MovingEllipseConstraint)) else st.slack
             ubw[self._islack[:, i]] = st.slack_max if soft else 0.0
         if warm_start is None:
             hs = None

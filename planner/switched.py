@@ -10,7 +10,10 @@ the route into plans. At every planning instant it
 2. applies the switching rule of 3.2.7: waypoint j is left for j + 1 as soon as the whole hull is inside the
    overlap O_{r_j r_j+1} that holds waypoint j (``method_a.active_waypoint``; a ``waypoint_switch`` event);
 3. solves ONE OCP (3.2.33) towards the active waypoint's goal pose with every hull vertex inside region r_j
-   (3.2.33e), warm-started from the previous plan shifted when the goal is unchanged, else the line guess.
+   (3.2.33e), warm-started from the previous plan shifted when the goal is unchanged, else the line guess;
+4. hands the plan to the moving-obstacle policy (``planner.dynamic``): under ``wait`` a hold at the current
+   pose while a moving obstacle in range crosses it, under ``predict`` the obstacles' predicted ellipses are
+   constraints of that OCP. Moving obstacles never enter the decomposition.
 
 Closed loop (DP, milliAmpere, thesis 4.2.1) the planner runs every ``period_s``, so a switch happens at the
 first planning instant with the hull in the overlap. Open loop (the Clipper, thesis 4.1.1) the scenario sets
@@ -54,10 +57,11 @@ import numpy as np
 
 from .errors import PlannerConfigError
 from .geometry import clip_convex, points_in_halfspaces, rotation
+from .dynamic import DynamicPolicy, DynamicSettings, policy_from_scenario
 from .method_a import PathCost, RegionPlan, active_waypoint, plan_region_path
 from .methods import PlanOutcome, PlanningMethod, World, ocp_settings
 from .models import PlanningModel
-from .ocp import DockingOCP, OCPResult, OCPSettings
+from .ocp import DockingOCP, HalfSpaceConstraint, OCPResult, OCPSettings, hold_guess
 
 __all__ = ["GOAL_POINTS", "MethodA", "MethodASettings", "default_margin", "waypoint_goals"]
 
@@ -215,13 +219,16 @@ class MethodA(PlanningMethod):
 
     ``model``: the planning model; ``settings``: the OCP settings (``max_halfspaces`` is only the size of the
     first OCP built: one compiled OCP is kept per region row count, since padding rows cost as much as real
-    ones); ``harbor``: the harbor polygon (m); ``options``: ``MethodASettings``.
+    ones); ``harbor``: the harbor polygon (m); ``options``: ``MethodASettings``; ``dynamic``: what to do about
+    moving obstacles (``planner.dynamic``; default: nothing, for a scenario without them).
     """
 
     name = "A"
 
-    def __init__(self, model: PlanningModel, settings: OCPSettings, harbor, options: MethodASettings | None = None):
+    def __init__(self, model: PlanningModel, settings: OCPSettings, harbor, options: MethodASettings | None = None,
+                 dynamic: DynamicPolicy | None = None):
         super().__init__(model, settings)
+        self.dynamic = dynamic if dynamic is not None else DynamicPolicy(model.hull, DynamicSettings())
         self.harbor = np.asarray(harbor, dtype=float)
         self.options = options if options is not None else MethodASettings()
         self._ocps: dict[int, DockingOCP] = {}
@@ -241,14 +248,17 @@ class MethodA(PlanningMethod):
     @classmethod
     def from_scenario(cls, scenario, model: PlanningModel) -> MethodA:
         """Method A for a scenario: the OCP from [planner] (``planner.margin_m``, or ``default_margin`` when it is
-        0), open loop when ``control.mode = 'open_loop'``. The OCPs the route from the start over the known
-        obstacles needs are built here, before the run starts, not at the first planning instant."""
+        0), open loop when ``control.mode = 'open_loop'``, the moving-obstacle policy from
+        ``planner.dynamic_obstacles`` (one predicted-ellipse slot per moving obstacle of the scenario). The OCPs
+        the route from the start over the known obstacles needs are built here, before the run starts, not at the
+        first planning instant."""
         open_loop = scenario.control.mode == "open_loop"
         harbor = np.asarray(scenario.harbor.polygon, dtype=float)
         settings = ocp_settings(scenario.planner, 4)
         if settings.margin_m <= 0.0:
             settings = replace(settings, margin_m=default_margin(model, open_loop))
-        method = cls(model, settings, harbor, MethodASettings(open_loop=open_loop))
+        dynamic = policy_from_scenario(scenario, model.hull)
+        method = cls(model, settings, harbor, MethodASettings(open_loop=open_loop), dynamic)
         known = [np.asarray(o.polygon, dtype=float) for o in scenario.obstacles if o.kind == "known"]
         route = plan_region_path(harbor, known, model.hull, scenario.start.pose, scenario.dock.pose,
                                  cost=method.options.cost)
@@ -262,7 +272,10 @@ class MethodA(PlanningMethod):
         rows = max(3, int(rows))
         ocp = self._ocps.get(rows)
         if ocp is None:
-            ocp = DockingOCP(self.model, replace(self.settings, max_halfspaces=rows))
+            st = replace(self.settings, max_halfspaces=rows)
+            extra = self.dynamic.pieces(st.ellipse_eps)
+            spatial = [HalfSpaceConstraint(rows, st.margin_m), *extra] if extra else None
+            ocp = DockingOCP(self.model, st, spatial=spatial)
             self._ocps[rows] = ocp
         return ocp
 
@@ -289,7 +302,19 @@ class MethodA(PlanningMethod):
 
     # -- planning ------------------------------------------------------------------------------------------------
     def plan(self, t: float, x0: np.ndarray, world: World) -> PlanOutcome:
+        """The plan at ``t``: the route's OCP (module docstring), then the moving-obstacle policy (a hold while
+        waiting for one to pass; ``planner.dynamic``)."""
         x0 = np.asarray(x0, dtype=float)
+        if self.dynamic.waiting:
+            self._goal_key = None  # the plan to resume with starts from the current pose, line guess
+        out = self._plan(t, x0, world)
+        return self.dynamic.apply(t, x0, world, out, lambda status: self.hold(t, x0, status))
+
+    def wants_replan(self, t: float, x0: np.ndarray, world: World) -> bool:
+        """Between planning instants: does a moving obstacle call for a plan now (``planner.dynamic``)?"""
+        return self.dynamic.wants_replan(t, np.asarray(x0, dtype=float), world)
+
+    def _plan(self, t: float, x0: np.ndarray, world: World) -> PlanOutcome:
         pose = x0[:3]
         events: list[tuple[str, str, dict]] = []
         if self.route is None:
@@ -332,7 +357,16 @@ class MethodA(PlanningMethod):
         key = (self._route_id, j)
         warm = self._warm_start(t) if key == self._goal_key else None
         self._goal_key = key
-        res: OCPResult = self._ocp(len(A)).solve(x0, goal, polygon=(A, b), warm_start=warm, t0=t)
+        ocp = self._ocp(len(A))
+        moving = self.dynamic.spatial(t, x0, world, t + ocp.times, self.previous)
+        res: OCPResult = ocp.solve(x0, goal, polygon=(A, b), warm_start=warm, t0=t, spatial=moving or None)
+        if not res.success and moving.get("moving_ellipses"):
+            # a guess that runs into a predicted obstacle can end "infeasible": start again at rest where the
+            # vessel is, which every predicted ellipse that does not reach the vessel at once admits
+            again = ocp.solve(x0, goal, polygon=(A, b), warm_start=hold_guess(self.model, x0, goal, None,
+                                                                             t + ocp.times), t0=t, spatial=moving)
+            res = replace(again, solve_time_s=res.solve_time_s + again.solve_time_s,
+                          iterations=max(res.iterations, 0) + max(again.iterations, 0))
         leg = self.legs[-1]
         leg.solves += 1
         leg.solve_time_s += res.solve_time_s
@@ -371,6 +405,7 @@ class MethodA(PlanningMethod):
             "margin_m": self.settings.margin_m,
             "goal_point": self.options.resolved_goal_point,
             "legs": [leg.as_dict() for leg in self.legs],
+            **self.dynamic.summary(),
         }
 
     def record(self, recorder, t: float, world: World) -> None:

@@ -49,7 +49,8 @@ metre of cut corner, or a plan skirting a hard ellipse runs into the wall instea
 (3.2.27) gains at most delta per metre; the quadratic cost (3.2.30) 2 q d at distance d, so for the Northern
 Clipper the default 1e3 is raised (``_slack_weights``; measured: 13 m into the harbor wall before).
 
-Obstacles with a velocity are ignored here (issue 6 handles them); planner code never imports the controller.
+Moving obstacles stay out of the road map and S_s; ``planner.dynamic`` handles them (a hold while waiting for
+one to pass, or predicted ellipses on the OCP). Planner code never imports the controller.
 """
 from __future__ import annotations
 
@@ -67,12 +68,12 @@ from .errors import PlanInfeasible, PlannerConfigError
 from .method_b import Ellipse, RoadmapPlan, fit_ellipse, initial_guess, largest_convex_free_set, plan_roadmap
 from .methods import PlanningMethod, PlanOutcome, World, ocp_settings
 from .models import PlanningModel
-from .ocp import (DockingOCP, EllipseConstraint, HalfSpaceConstraint, OCPResult, OCPSettings,
-                  guess_from_trajectory, hold_guess, polygon_halfspaces)
+from .ocp import (DockingOCP, EllipseConstraint, HalfSpaceConstraint, MovingEllipseConstraint, OCPResult,
+                  OCPSettings, guess_from_trajectory, hold_guess, polygon_halfspaces)
 from .roadmap import coerce_polygon, hull_half_length, hull_half_width
 
-__all__ = ["MethodB", "MethodBSettings", "HullPointEllipseConstraint", "hull_points", "obstacle_ellipse",
-           "chord_factor", "ENTITY_ROOT"]
+__all__ = ["MethodB", "MethodBSettings", "HullPointEllipseConstraint", "HullPointMovingEllipseConstraint",
+           "hull_points", "obstacle_ellipse", "chord_factor", "ENTITY_ROOT"]
 
 ENTITY_ROOT = "world/method_b"
 """Rerun entity root of method B's geometry."""
@@ -142,20 +143,40 @@ class HullPointEllipseConstraint(EllipseConstraint):
         self.splits = tuple(int(s) for s in splits)
 
     def expr(self, points: ca.SX, p: ca.SX, s: ca.SX) -> ca.SX:
-        n = points.shape[1]
-        if n != len(self.splits):
-            raise PlannerConfigError(f"HullPointEllipseConstraint was made for a {len(self.splits)}-vertex hull, "
-                                     f"got {n} vertices")
-        cols = []
-        for i in range(n):
-            a, b = points[:, i], points[:, (i + 1) % n]
-            cols.append(a)
-            m = self.splits[i]
-            cols += [a + (j / (m + 1)) * (b - a) for j in range(1, m + 1)]
-        return super().expr(ca.horzcat(*cols), p, s)
+        return super().expr(_split_edges(points, self.splits, type(self).__name__), p, s)
 
     def __repr__(self) -> str:
         return f"HullPointEllipseConstraint(max_count={self.max_count}, eps={self.eps}, splits={self.splits})"
+
+
+class HullPointMovingEllipseConstraint(MovingEllipseConstraint):
+    """``MovingEllipseConstraint`` (predicted moving obstacles) on the hull vertices plus ``splits[i]`` points per
+    hull edge, as ``HullPointEllipseConstraint``."""
+
+    def __init__(self, max_count: int, eps: float, splits: Sequence[int], intervals: int | None = None):
+        super().__init__(max_count, eps, intervals)
+        self.splits = tuple(int(s) for s in splits)
+
+    def expr_at(self, points: ca.SX, p: ca.SX, s: ca.SX, node: float) -> ca.SX:
+        return super().expr_at(_split_edges(points, self.splits, type(self).__name__), p, s, node)
+
+    def __repr__(self) -> str:
+        return (f"HullPointMovingEllipseConstraint(max_count={self.max_count}, eps={self.eps}, "
+                f"splits={self.splits}, intervals={self.intervals})")
+
+
+def _split_edges(points: ca.SX, splits: tuple[int, ...], who: str) -> ca.SX:
+    """World hull vertices (2, n) -> the points of ``hull_points`` (2, p), as affine combinations."""
+    n = points.shape[1]
+    if n != len(splits):
+        raise PlannerConfigError(f"{who} was made for a {len(splits)}-vertex hull, got {n} vertices")
+    cols = []
+    for i in range(n):
+        a, b = points[:, i], points[:, (i + 1) % n]
+        cols.append(a)
+        m = splits[i]
+        cols += [a + (j / (m + 1)) * (b - a) for j in range(1, m + 1)]
+    return ca.horzcat(*cols)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -237,16 +258,19 @@ class MethodB(PlanningMethod):
     ``settings``: the OCP's (``max_ellipses`` = the obstacles known at the start; the OCP is rebuilt with more
     slots, ~3 s, if more appear); ``harbor``: water polygon (n, 2) (m); ``start``, ``dock``: poses (m, m, rad)
     used to size the half-space rows of S_s; ``expected_obstacles``: every static obstacle polygon the run may
-    show (known and hidden), for the hull-point split; ``method_settings``: ``MethodBSettings``.
-    The hull is the model's.
+    show (known and hidden), for the hull-point split; ``method_settings``: ``MethodBSettings``; ``dynamic``: what
+    to do about moving obstacles (``planner.dynamic``; default: nothing). The hull is the model's.
     """
 
     name = "B"
 
     def __init__(self, model: PlanningModel, settings: OCPSettings, harbor, *, dock=None,
                  expected_obstacles: Sequence[np.ndarray] = (), start=None,
-                 method_settings: MethodBSettings | None = None):
+                 method_settings: MethodBSettings | None = None, dynamic=None):
+        from .dynamic import DynamicPolicy, DynamicSettings  # planner.dynamic imports this module
+
         super().__init__(model, settings)
+        self.dynamic = dynamic if dynamic is not None else DynamicPolicy(model.hull, DynamicSettings())
         self.harbor = np.asarray(coerce_polygon(harbor, "harbor").exterior.coords)[:-1]
         self.hull = np.asarray(model.hull, dtype=float)
         self.opts = method_settings or MethodBSettings()
@@ -302,8 +326,11 @@ class MethodB(PlanningMethod):
         known = sum(1 for o in scenario.obstacles if o.kind == "known")
         settings = replace(ocp_settings(pc, len(scenario.harbor.polygon)), max_ellipses=known)
         opts = MethodBSettings(clearance_m=pc.margin_m if pc.margin_m > 0 else None)
+        from .dynamic import policy_from_scenario  # planner.dynamic imports this module
+
+        dynamic = policy_from_scenario(scenario, model.hull)
         return cls(model, settings, np.asarray(scenario.harbor.polygon, dtype=float), dock=scenario.dock.pose,
-                   start=scenario.start.pose, expected_obstacles=statics, method_settings=opts)
+                   start=scenario.start.pose, expected_obstacles=statics, method_settings=opts, dynamic=dynamic)
 
     # ----------------------------------------------------------------------------------------------------------
     def _get_ocp(self, n_rows: int, n_ellipses: int) -> DockingOCP:
@@ -313,6 +340,7 @@ class MethodB(PlanningMethod):
             spatial = [HalfSpaceConstraint(st.max_halfspaces, st.margin_m)]
             if want[1] > 0:
                 spatial.append(HullPointEllipseConstraint(want[1], st.ellipse_eps, self.splits))
+            spatial += self.dynamic.pieces(st.ellipse_eps)
             self._ocp = DockingOCP(self.model, st, spatial=spatial)
             self._ocp_shape = want
             self._want_shape = want
@@ -474,7 +502,19 @@ class MethodB(PlanningMethod):
 
     # ----------------------------------------------------------------------------------------------------------
     def plan(self, t: float, x0: np.ndarray, world: World) -> PlanOutcome:
+        """The plan at ``t`` (module docstring), then the moving-obstacle policy (a hold while waiting for one to
+        pass; ``planner.dynamic``)."""
         x0 = np.asarray(x0, dtype=float)
+        if self.dynamic.waiting:
+            self._need_guess = True  # the plan to resume with starts from the current pose, road-map guess
+        out = self._plan(t, x0, world)
+        return self.dynamic.apply(t, x0, world, out, lambda status: self.hold(t, x0, status))
+
+    def wants_replan(self, t: float, x0: np.ndarray, world: World) -> bool:
+        """Between planning instants: does a moving obstacle call for a plan now (``planner.dynamic``)?"""
+        return self.dynamic.wants_replan(t, np.asarray(x0, dtype=float), world)
+
+    def _plan(self, t: float, x0: np.ndarray, world: World) -> PlanOutcome:
         dock = np.asarray(world.dock, dtype=float)
         events: list[tuple[str, str, dict]] = []
         self.counts["plans"] += 1
@@ -510,16 +550,18 @@ class MethodB(PlanningMethod):
         ellipses, warnings = self._scaled_ellipses(statics, x0, dock)
         ocp = self._get_ocp(len(polygon_halfspaces(self.s_set)[1]), len(ellipses))
         weights = self._slack_weights(ocp, x0, dock)
+        moving = self.dynamic.spatial(t, x0, world, t + ocp.times, self.previous) or None
         res = ocp.solve(x0, dock, polygon=self.s_set, ellipses=ellipses or None, warm_start=warm, weights=weights,
-                        t0=t)
+                        t0=t, spatial=moving)
         spent, iters, repairs = res.solve_time_s, res.iterations, 0
-        if not res.success and kind == "roadmap":
-            # the straight-line guess crosses what the constraints forbid (IPOPT: "infeasible"): start again at
-            # rest where the vessel is, which every ellipse that does not hold the vessel admits
+        if not res.success and (kind == "roadmap" or (moving and moving.get("moving_ellipses"))):
+            # the straight-line guess (or, with predicted moving obstacles, the shifted plan) crosses what the
+            # constraints forbid (IPOPT: "infeasible"): start again at rest where the vessel is, which every
+            # ellipse that does not hold the vessel admits
             again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=ellipses or None,
-                              warm_start=self._hold_guess(t, x0, dock), weights=weights, t0=t)
+                              warm_start=self._hold_guess(t, x0, dock), weights=weights, t0=t, spatial=moving)
             spent, iters = spent + again.solve_time_s, iters + max(again.iterations, 0)
-            info["guess_failed"] = f"roadmap: {res.status}"
+            info["guess_failed"] = f"{kind}: {res.status}"
             kind, res = "hold", replace(again, solve_time_s=spent, iterations=iters)
             info["guess"] = kind
         # repair: grow the ellipses the plan dips into between the constrained instants and solve again
@@ -531,7 +573,7 @@ class MethodB(PlanningMethod):
                 self._sweep_k[i] *= (1.0 + 1e-2) / math.sqrt(max(q, 0.25))
             ellipses, warnings = self._scaled_ellipses(statics, x0, dock)
             again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=ellipses or None, warm_start=res,
-                              weights=weights, t0=t)
+                              weights=weights, t0=t, spatial=moving)
             spent, iters, repairs = spent + again.solve_time_s, iters + max(again.iterations, 0), repairs + 1
             if not again.success:
                 warnings.append(f"repair solve failed ({again.status}); kept the plan that dips between samples")
@@ -575,6 +617,7 @@ class MethodB(PlanningMethod):
             "solve_time_median_s": float(np.median(times)) if times.size else None,
             "solve_time_max_s": float(times.max()) if times.size else None,
             **self.counts,
+            **self.dynamic.summary(),
         }
 
     def record(self, recorder, t: float, world: World) -> None:
