@@ -125,8 +125,8 @@ class Conflict(NamedTuple):
 
 
 def is_moving(obstacle: Obstacle) -> bool:
-    """A non-zero velocity (robust to lists and arrays, unlike comparing with a tuple)."""
-    return bool(np.any(np.asarray(obstacle.velocity, dtype=float) != 0.0))
+    """A moving obstacle (``Obstacle.moving``: reported as moving, or with a non-zero velocity)."""
+    return obstacle.moving
 
 
 def predict(obstacle: Obstacle, times) -> np.ndarray:

@@ -37,10 +37,12 @@ class Obstacle:
     polygon: np.ndarray
     velocity: tuple[float, float] = (0.0, 0.0)
     t: float = 0.0
+    kind: str = ""
+    """What the sensor called it (known | hidden | moving); a moving obstacle stays moving when it stops."""
 
     @property
     def moving(self) -> bool:
-        return self.velocity != (0.0, 0.0)
+        return self.kind == "moving" or bool(np.any(np.asarray(self.velocity, dtype=float) != 0.0))
 
 
 @dataclass(frozen=True)

@@ -88,7 +88,8 @@ class PlannerLoop:
         moving = []
         for tr in obs.tracks:
             if tr.kind == "moving":
-                moving.append(Obstacle(tr.id, np.asarray(tr.polygon, dtype=float), tuple(tr.velocity), tr.t))
+                moving.append(Obstacle(tr.id, np.asarray(tr.polygon, dtype=float), tuple(tr.velocity), tr.t,
+                                       kind="moving"))
             elif tr.id not in self._static_ids:
                 self._static_ids.add(tr.id)
                 static.append(Obstacle(tr.id, np.asarray(tr.polygon, dtype=float)))
