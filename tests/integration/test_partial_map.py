@@ -28,3 +28,20 @@ def test_detection_replans_and_runs_stay_deterministic(fmu_dir, tmp_path):
     rec = read_recording(outs[0] / "recording.rrd")
     assert "/world/obstacles/3" in rec  # the moving boat, at every step
     assert "/world/sensor/range" in rec
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["A", "B"])
+def test_partial_map_docks_with_wait_and_faster_with_predict(fmu_dir, tmp_path, method):
+    runs = {}
+    for policy in ("wait", "predict"):
+        out = tmp_path / policy
+        berth("run", PARTIAL, "--method", method, "--dynamic-obstacles", policy, "--out", out,
+              fmu_dir=fmu_dir, check_rc=0)
+        s = runs[policy] = summary(out)
+        assert s["docked"] and s["success"] and not s["collided"] and s["min_clearance_m"] >= 0
+        assert s["replans"]["reasons"].get("detection", 0) >= 1
+        assert s["planner"]["dynamic_policy"] == policy
+    assert runs["wait"]["waits"]["count"] >= 1 and runs["wait"]["waits"]["total_s"] > 0
+    assert runs["predict"]["waits"]["count"] == 0
+    assert runs["predict"]["dock_time_s"] < runs["wait"]["dock_time_s"]
