@@ -78,6 +78,7 @@ import itertools
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from operator import mul, sub
 from typing import Callable, NamedTuple
 
 import numpy as np
@@ -95,6 +96,12 @@ __all__ = [
 ]
 
 _SAT_TOL = 1e-9
+
+# Speed: the hot paths work on Python floats (numpy's per-call overhead on 3- to 5-vectors is most of the cost
+# otherwise), with the results of the numpy form bit for bit. A matrix-vector product is written out only where
+# numpy's own order of summation for that shape and memory layout is a plain one (checked bit for bit: the
+# milliAmpere's B, its lateral inverse, both A_rhs); the others (T(alpha), the Clipper's pseudo-inverse and B_e,
+# whose BLAS kernel rounds differently) and the solves stay numpy.
 
 
 @dataclass(frozen=True)
@@ -171,11 +178,70 @@ class Allocator(ABC):
         """Back to the initial state."""
 
 
+_isfinite = math.isfinite
+_F64 = np.dtype(np.float64)
+
+
 def _check_tau(tau) -> np.ndarray:
-    t = np.array(tau, dtype=float).reshape(-1)
-    if t.shape != (3,) or not np.all(np.isfinite(t)):
+    if type(tau) is np.ndarray and tau.dtype is _F64 and tau.shape == (3,):
+        t = tau.copy()  # what np.array(tau, dtype=float).reshape(-1) gives, faster
+    else:
+        t = np.array(tau, dtype=float).reshape(-1)
+        if t.shape != (3,):
+            raise ControllerError(f"allocate: tau must be 3 finite numbers [X, Y, N], got {tau!r}")
+    x, y, z = t.tolist()  # three math.isfinite calls cost less than np.all(np.isfinite(t))
+    if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
         raise ControllerError(f"allocate: tau must be 3 finite numbers [X, Y, N], got {tau!r}")
     return t
+
+
+def _tau_floats(tau) -> list[float]:
+    """``_check_tau(tau)`` as a list of 3 Python floats."""
+    if type(tau) is np.ndarray and tau.dtype is _F64 and tau.shape == (3,):
+        t = tau.tolist()
+        x, y, z = t
+        if _isfinite(x) and _isfinite(y) and _isfinite(z):
+            return t
+    return _check_tau(tau).tolist()
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one element (array bounds), bit for bit: NaN stays, ties go to the bound."""
+    if v != v:
+        return v
+    m = v if v > lo else lo
+    return m if m < hi else hi
+
+
+def _scaled_hessian(H: np.ndarray, lip: float) -> list:
+    """H / lip as lists of floats, for ``_fista_lists``."""
+    return [[float(v) / lip for v in row] for row in H]
+
+
+def _fista_lists(Hl: list, gl: list, project: Callable[[list], list], x0: list, iterations: int,
+                 tol: float) -> list:
+    """``_fista`` on lists of floats, with H and g already divided by lip; returns a list."""
+    x = project([float(v) for v in x0])
+    y = list(x)
+    t = 1.0
+    tol2 = tol * tol
+    for _ in range(iterations):
+        # sum(map(mul, ...)) adds the same products in the same order as sum(a * b for ...), only faster
+        z = [yi - (sum(map(mul, row, y)) - gi) for yi, row, gi in zip(y, Hl, gl)]
+        x_new = project(z)
+        step = list(map(sub, x_new, x))
+        if sum(map(mul, step, step)) < tol2:
+            return x_new
+        if sum(map(mul, map(sub, y, x_new), step)) > 0.0:  # gradient restart (O'Donoghue, Candes 2015)
+            t = 1.0
+            y = list(x_new)
+        else:
+            t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
+            c = (t - 1.0) / t_new
+            y = [a + c * b for a, b in zip(x_new, step)]
+            t = t_new
+        x = x_new
+    return x
 
 
 def _fista(H: np.ndarray, g: np.ndarray, lip: float, project: Callable[[list], list],
@@ -185,30 +251,8 @@ def _fista(H: np.ndarray, g: np.ndarray, lip: float, project: Callable[[list], l
     ``project`` is the Euclidean projection onto the set (on a list of floats); ``lip`` >= the largest
     eigenvalue of H. Plain floats: the problems have 4-5 variables and numpy's per-call overhead dominates.
     """
-    n = len(x0)
-    Hl = [[float(v) / lip for v in row] for row in H]
-    gl = [float(v) / lip for v in g]
-    rng = range(n)
-    x = project([float(v) for v in x0])
-    y = list(x)
-    t = 1.0
-    tol2 = tol * tol
-    for _ in range(iterations):
-        z = [y[i] - (sum(Hl[i][j] * y[j] for j in rng) - gl[i]) for i in rng]
-        x_new = project(z)
-        step = [x_new[i] - x[i] for i in rng]
-        if sum(d * d for d in step) < tol2:
-            return np.array(x_new)
-        if sum((y[i] - x_new[i]) * step[i] for i in rng) > 0.0:  # gradient restart (O'Donoghue, Candes 2015)
-            t = 1.0
-            y = list(x_new)
-        else:
-            t_new = 0.5 * (1.0 + math.sqrt(1.0 + 4.0 * t * t))
-            c = (t - 1.0) / t_new
-            y = [x_new[i] + c * step[i] for i in rng]
-            t = t_new
-        x = x_new
-    return np.array(x)
+    return np.array(_fista_lists(_scaled_hessian(H, lip), [float(v) / lip for v in g], project,
+                                 [float(v) for v in x0], iterations, tol))
 
 
 def _unit_discs(x: list) -> list:
@@ -284,18 +328,30 @@ class MilliAmpereAllocator(Allocator):
         self._H = a.T @ a + 1e-9 * np.eye(4)  # tiny ridge: picks the even surge split among equal optima
         self._A_rhs = a.T * np.sqrt(w)[None, :]
         self._lip = float(np.linalg.eigvalsh(self._H)[-1])
+        # private constants as Python floats, for the hot path
+        self._Hl = _scaled_hessian(self._H, self._lip)
+        self._lat_l = self._lat.tolist()
+        self._A_rhs_l = self._A_rhs.tolist()
 
-    def _result(self, f: np.ndarray, tau: np.ndarray) -> AllocationResult:
-        values = dict(zip(self._NAMES, (float(v) for v in f)))
-        tau_a = self.B @ f
-        return AllocationResult({name: values[name] for name in self.command_names}, tau_a,
-                                bool(np.any(np.abs(tau_a - tau) > _SAT_TOL * self.tau_max)))
+    def _B_times(self, f: list) -> list:
+        """B @ f as numpy computes it for a (3, 4) C-ordered B: even and odd columns summed apart, from 0."""
+        return [(0.0 + b[0] * f[0] + b[2] * f[2]) + (0.0 + b[1] * f[1] + b[3] * f[3]) for b in self.B.tolist()]
+
+    def _result(self, f: list, tau: list) -> AllocationResult:
+        """``f``: [fx1, fy1, fx2, fy2] (N), ``tau``: the demand, as lists of floats."""
+        values = dict(zip(self._NAMES, f))
+        tau_a = self._B_times(f)
+        tm = self.tau_max.tolist()
+        saturated = (abs(tau_a[0] - tau[0]) > _SAT_TOL * tm[0] or abs(tau_a[1] - tau[1]) > _SAT_TOL * tm[1]
+                     or abs(tau_a[2] - tau[2]) > _SAT_TOL * tm[2])
+        return AllocationResult({name: values[name] for name in self.command_names}, np.array(tau_a), saturated)
 
     def allocate(self, tau) -> AllocationResult:
-        tau = _check_tau(tau)
+        tau = _tau_floats(tau)
         X, Y, N = tau
         fmax = self.f_max
-        fy1, fy2 = self._lat @ np.array([Y, N])
+        (l00, l01), (l10, l11) = self._lat_l
+        fy1, fy2 = 0.0 + l00 * Y + l01 * N, 0.0 + l10 * Y + l11 * N  # self._lat @ [Y, N]
         lim = fmax * (1.0 + 1e-12)
         if abs(fy1) <= lim and abs(fy2) <= lim:
             fy1, fy2 = min(max(fy1, -fmax), fmax), min(max(fy2, -fmax), fmax)
@@ -309,17 +365,18 @@ class MilliAmpereAllocator(Allocator):
                 elif abs(fx2) > c2:
                     fx2 = math.copysign(c2, X)
                     fx1 = X - fx2
-                return self._result(np.array([fx1, fy1, fx2, fy2]), tau)
-        u0 = np.array([0.5 * X, fy1, 0.5 * X, fy2])
+                return self._result([fx1, fy1, fx2, fy2], tau)
+        u0 = [0.5 * X, fy1, 0.5 * X, fy2]
         n0 = max(math.hypot(u0[0], u0[1]), math.hypot(u0[2], u0[3]))
         s = min(1.0, fmax / n0) if n0 > 0.0 else 1.0
-        x_s = s * u0 / fmax
-        g = self._A_rhs @ tau
+        x_s = [s * u / fmax for u in u0]
+        lip = self._lip
+        gl = [float(0.0 + a[0] * X + a[1] * Y + a[2] * N) / lip for a in self._A_rhs_l]  # (A_rhs @ tau) / lip
         st = self.settings
-        x_p = _fista(self._H, g, self._lip, _unit_discs, x_s, int(st.max_iterations), st.tolerance)
-        tau_p = self.B @ (fmax * x_p)
-        mu = _guard_mix(tau, tau_p, s * tau, st.sign_floor)
-        return self._result(fmax * np.array(_unit_discs((x_p + mu * (x_s - x_p)).tolist())), tau)
+        x_p = _fista_lists(self._Hl, gl, _unit_discs, x_s, int(st.max_iterations), st.tolerance)
+        tau_p = self._B_times([fmax * v for v in x_p])
+        mu = _guard_mix(tau, tau_p, [s * v for v in tau], st.sign_floor)
+        return self._result([fmax * v for v in _unit_discs([p + mu * (q - p) for p, q in zip(x_p, x_s)])], tau)
 
 
 def legal_angle(direction: float, alpha_min: float, alpha_max: float) -> tuple[float, bool]:
@@ -399,6 +456,13 @@ class ClipperAllocator(Allocator):
         self._box_hi = self.f_max.copy()
         self._patterns = sorted(itertools.product((0, 1, 2), repeat=3), key=lambda p: -p.count(2))
         self._gain = self.dt / (self.settings.direction_time + self.dt)
+        # private constants as Python floats, for the hot path
+        self._Hl = _scaled_hessian(self._H, self._lip)
+        self._A_rhs_l = self._A_rhs.tolist()
+        self._sw = np.sqrt(self._w)
+        self._box_lo_l, self._box_hi_l = self._box_lo.tolist(), self._box_hi.tolist()
+        self._exact_lo = (self._box_lo - 1e-9 * self._box_hi).tolist()  # bounds accepted for an exact solution
+        self._exact_hi = (self._box_hi * (1.0 + 1e-12)).tolist()
         self._alpha0 = self._check_alpha(alpha0)
         self.reset()
 
@@ -419,7 +483,7 @@ class ClipperAllocator(Allocator):
     @property
     def alpha(self) -> np.ndarray:
         """The last commanded azimuth angles (rad), shape (2,)."""
-        return self._alpha.copy()
+        return np.array(self._alpha)
 
     def state(self) -> dict:
         """``alpha``: commanded angles (rad); ``direction``: filtered desired forces [fx1, fy1, fx2, fy2] (N)."""
@@ -435,12 +499,13 @@ class ClipperAllocator(Allocator):
             if d.shape != (4,) or not np.all(np.isfinite(d)):
                 raise ControllerError(f"ClipperAllocator.set_state: direction must be 4 finite numbers (N), "
                                       f"got {state['direction']!r}")
-            self._dir = d
-        self._alpha = alpha
+            self._dir = d.tolist()
+        self._alpha = alpha.tolist()
 
     def reset(self) -> None:
-        self._alpha = self._alpha0.copy()
-        self._dir = np.zeros(4)
+        # the commanded angles and the filtered desired forces, as lists of floats
+        self._alpha = self._alpha0.tolist()
+        self._dir = [0.0, 0.0, 0.0, 0.0]
 
     # -- allocation ----------------------------------------------------------------------------------------
     def _project_relaxed(self, x: list) -> list:
@@ -450,15 +515,17 @@ class ClipperAllocator(Allocator):
 
     def _relaxed_feasible(self, u: np.ndarray) -> bool:
         tol = 1.0 + 1e-12
-        return (math.hypot(u[0], u[1]) <= self.f_max[0] * tol and math.hypot(u[2], u[3]) <= self.f_max[1] * tol
-                and self.f_min[2] * tol <= u[4] <= self.f_max[2] * tol)
+        u0, u1, u2, u3, u4 = u.tolist()
+        fmax0, fmax1, fmax2 = self.f_max.tolist()
+        return (math.hypot(u0, u1) <= fmax0 * tol and math.hypot(u2, u3) <= fmax1 * tol
+                and float(self.f_min[2]) * tol <= u4 <= fmax2 * tol)
 
     def _desired_forces(self, tau: np.ndarray) -> np.ndarray:
         """Stage 1: desired extended forces [fx1, fy1, fx2, fy2, f3] (N) within the relaxed (convex) limits."""
         u0 = self._pinv @ tau
         if self._relaxed_feasible(u0):
             return u0
-        x0 = u0 / self._scale
+        x0 = (u0 / self._scale).tolist()
         s = 1.0
         for j in (0, 2):
             n = math.hypot(x0[j], x0[j + 1])
@@ -469,11 +536,13 @@ class ClipperAllocator(Allocator):
         elif x0[4] < self._tunnel_lo:
             s = min(s, self._tunnel_lo / x0[4])
         st = self.settings
-        x_s = s * x0
-        x_p = _fista(self._H, self._A_rhs @ tau, self._lip, self._project_relaxed, x_s,
-                     int(st.max_iterations), st.tolerance)
-        mu = _guard_mix(tau, self.B_e @ (x_p * self._scale), s * tau, st.sign_floor)
-        return np.array(self._project_relaxed((x_p + mu * (x_s - x_p)).tolist())) * self._scale
+        x_s = [s * v for v in x0]
+        X, Y, N = tau.tolist()
+        lip = self._lip
+        gl = [float(0.0 + a[0] * X + a[1] * Y + a[2] * N) / lip for a in self._A_rhs_l]  # (A_rhs @ tau) / lip
+        x_p = _fista_lists(self._Hl, gl, self._project_relaxed, x_s, int(st.max_iterations), st.tolerance)
+        mu = _guard_mix(tau, self.B_e @ (np.array(x_p) * self._scale), s * tau, st.sign_floor)
+        return np.array(self._project_relaxed([p + mu * (q - p) for p, q in zip(x_p, x_s)])) * self._scale
 
     def _box_lsq(self, T: np.ndarray, tau: np.ndarray, f_unc: np.ndarray | None) -> np.ndarray:
         """Stage 2: min ||T f - tau||_W over lo <= f <= hi (N), exact.
@@ -483,7 +552,7 @@ class ClipperAllocator(Allocator):
         candidate that satisfies the KKT conditions of this convex problem is its minimiser. Plain floats:
         the problem is 3 x 3 and numpy's per-call overhead would dominate.
         """
-        sw = np.sqrt(self._w)
+        sw = self._sw
         scale = self._box_hi
         a = sw[:, None] * T * scale[None, :]
         H = (a.T @ a).tolist()
@@ -524,8 +593,11 @@ class ClipperAllocator(Allocator):
         f = None
         if abs(np.linalg.det(T)) > 1e-9 * abs(self.lx[2]):
             f = np.linalg.solve(T, tau)
-            if np.all(f >= lo - 1e-9 * hi) and np.all(f <= hi * (1.0 + 1e-12)):
-                return np.clip(f, lo, hi)
+            f0, f1, f2 = f.tolist()
+            (a0, a1, a2), (b0, b1, b2) = self._exact_lo, self._exact_hi
+            if a0 <= f0 <= b0 and a1 <= f1 <= b1 and a2 <= f2 <= b2:
+                (l0, l1, l2), (h0, h1, h2) = self._box_lo_l, self._box_hi_l
+                return np.array([_clip(f0, l0, h0), _clip(f1, l1, h1), _clip(f2, l2, h2)])
         f_p = self._box_lsq(T, tau, f)
         anchor = self._sign_anchor(T, tau, alpha, u)
         if anchor is None:
@@ -562,32 +634,39 @@ class ClipperAllocator(Allocator):
     def allocate(self, tau) -> AllocationResult:
         tau = _check_tau(tau)
         u = self._desired_forces(tau)
-        self._dir = self._dir + self._gain * (u[:4] - self._dir)
+        gain, d = self._gain, self._dir
+        ul = u.tolist()
+        d = self._dir = [d[i] + gain * (ul[i] - d[i]) for i in range(4)]
         prev = self._alpha
-        moving = np.empty(2)
-        small = np.zeros(2, dtype=bool)
+        f_max = self.f_max.tolist()
+        a_min, a_max = self.alpha_min.tolist(), self.alpha_max.tolist()
+        deadband, dalpha = self.settings.deadband, self.dalpha
+        moving, small = [], []
         for j in range(2):
-            fx, fy = self._dir[2 * j], self._dir[2 * j + 1]
-            small[j] = math.hypot(fx, fy) < self.settings.deadband * self.f_max[j]
-            target, _ = legal_angle(math.atan2(fy, fx), float(self.alpha_min[j]), float(self.alpha_max[j]))
-            moving[j] = prev[j] + min(max(target - prev[j], -self.dalpha), self.dalpha)
-        moving = np.clip(moving, self.alpha_min, self.alpha_max)
-        if small.any():
-            hold = np.where(small, prev, moving)
-            T = self.params.T(float(hold[0]), float(hold[1]))
+            fx, fy = d[2 * j], d[2 * j + 1]
+            small.append(math.hypot(fx, fy) < deadband * f_max[j])
+            target, _ = legal_angle(math.atan2(fy, fx), a_min[j], a_max[j])
+            moving.append(_clip(prev[j] + min(max(target - prev[j], -dalpha), dalpha), a_min[j], a_max[j]))
+        tau_l = tau.tolist()
+        tau_max = self.tau_max.tolist()
+        if small[0] or small[1]:
+            hold = [prev[j] if small[j] else moving[j] for j in range(2)]
+            T = self.params.T(hold[0], hold[1])
             f = self._forces(T, tau, hold, u)
             tau_a = T @ f
-            if np.all(np.abs(tau_a - tau) <= self.settings.hold_tolerance * self.tau_max):
+            tol = self.settings.hold_tolerance
+            if all(abs(x - y) <= tol * m for x, y, m in zip(tau_a.tolist(), tau_l, tau_max)):
                 return self._result(f, hold, tau_a, False)
-        T = self.params.T(float(moving[0]), float(moving[1]))
+        T = self.params.T(moving[0], moving[1])
         f = self._forces(T, tau, moving, u)
         tau_a = T @ f
-        return self._result(f, moving, tau_a, bool(np.any(np.abs(tau_a - tau) > _SAT_TOL * self.tau_max)))
+        return self._result(f, moving, tau_a,
+                            any(abs(x - y) > _SAT_TOL * m for x, y, m in zip(tau_a.tolist(), tau_l, tau_max)))
 
-    def _result(self, f: np.ndarray, alpha: np.ndarray, tau_a: np.ndarray, saturated: bool) -> AllocationResult:
+    def _result(self, f: np.ndarray, alpha: list, tau_a: np.ndarray, saturated: bool) -> AllocationResult:
         self._alpha = alpha
-        values = {"f1": float(f[0]), "f2": float(f[1]), "f3": float(f[2]),
-                  "alpha1": float(alpha[0]), "alpha2": float(alpha[1])}
+        f0, f1, f2 = f.tolist()
+        values = {"f1": f0, "f2": f1, "f3": f2, "alpha1": float(alpha[0]), "alpha2": float(alpha[1])}
         return AllocationResult({name: values[name] for name in self.command_names}, tau_a, saturated)
 
 

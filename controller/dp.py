@@ -62,7 +62,7 @@ import numpy as np
 
 from controller.allocation import Allocator, AllocationSettings, make_allocator
 from controller.errors import ControllerError
-from controller.reference import Reference, rotation, wrap_angle
+from controller.reference import Reference, _wrap, rotation, wrap_angle
 
 __all__ = [
     "ControlModel",
@@ -261,11 +261,32 @@ class ControlOutput:
 
 # -- controller ----------------------------------------------------------------------------------------------
 
+_isfinite = math.isfinite
+_F64 = np.dtype(np.float64)
+
+
 def _vec(name: str, value) -> np.ndarray:
-    a = np.array(value, dtype=float).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+    """``value`` as a new float array of shape (3,), all finite, else ControllerError."""
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (3,):
+        a = value.copy()  # what np.array(value, dtype=float).reshape(-1) gives, faster
+    else:
+        a = np.array(value, dtype=float).reshape(-1)
+        if a.shape != (3,):
+            raise ControllerError(f"DPController: {name} must be 3 finite numbers, got {value!r}")
+    x, y, z = a.tolist()  # three math.isfinite calls cost less than np.all(np.isfinite(a))
+    if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
         raise ControllerError(f"DPController: {name} must be 3 finite numbers, got {value!r}")
     return a
+
+
+def _floats(name: str, value) -> list[float]:
+    """``_vec(name, value)`` as a list of 3 Python floats."""
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (3,):
+        v = value.tolist()
+        x, y, z = v
+        if _isfinite(x) and _isfinite(y) and _isfinite(z):
+            return v
+    return _vec(name, value).tolist()
 
 
 class DPController:
@@ -278,6 +299,12 @@ class DPController:
         model: the controller's vessel model; default ``control_model(params)``.
         allocator: thrust allocation; default ``make_allocator(params, dt, allocation)``.
         allocation: allocation tuning for the default allocator.
+
+    ``step`` works on Python floats (numpy's per-call overhead on 3-vectors is most of the cost otherwise), in
+    the same order of operations as the vector form in the module docstring, so the results are those of
+    that form bit for bit; only products with R(psi) itself are left to numpy (its matrix-vector product
+    rounds differently from a plain sum). The model's feed-forward of a ``Reference`` is evaluated once and
+    reused while the same (immutable) Reference object is passed again, as ``PoseReference.at`` does.
     """
 
     def __init__(self, params, gains: DPGains | None = None, dt: float = 0.1, *,
@@ -293,27 +320,30 @@ class DPController:
         self.gains = gains or default_gains(params, self.model, self.allocator)
         g = self.gains
         self._kp, self._kd, self._ki = np.array(g.kp), np.array(g.kd), np.array(g.ki)
+        self._gains_f = tuple(tuple(float(v) for v in a) for a in (self._kp, self._kd, self._ki))
         lim = np.array(g.integral_limit)
         with np.errstate(divide="ignore"):
             zmax = np.where(self._ki > 0.0, lim / np.where(self._ki > 0.0, self._ki, 1.0), 0.0)
         self._z_radius = float(min(zmax[0], zmax[1]))
         self._z_yaw = float(zmax[2])
+        self._ff_key: tuple | None = None  # (Reference, model) of the cached feed-forward
+        self._ff: np.ndarray | None = None
         self.reset()
 
     # -- state ---------------------------------------------------------------------------------------------
     def reset(self) -> None:
         """Zero the integral, forget the previous reference, reset the allocator."""
-        self._z = np.zeros(3)
-        self._prev_eta_d: np.ndarray | None = None
-        self._prev_eta_dot_d: np.ndarray | None = None
+        self._z = [0.0, 0.0, 0.0]
+        self._prev_eta_d: list[float] | None = None
+        self._prev_eta_dot_d: list[float] | None = None
         self.allocator.reset()
 
     def state(self) -> dict:
         """The controller's internal state as plain data (lists of floats, None)."""
         return {
-            "integral": self._z.tolist(),
-            "prev_eta_d": None if self._prev_eta_d is None else self._prev_eta_d.tolist(),
-            "prev_eta_dot_d": None if self._prev_eta_dot_d is None else self._prev_eta_dot_d.tolist(),
+            "integral": list(self._z),
+            "prev_eta_d": None if self._prev_eta_d is None else list(self._prev_eta_d),
+            "prev_eta_dot_d": None if self._prev_eta_dot_d is None else list(self._prev_eta_dot_d),
             "allocator": self.allocator.state(),
         }
 
@@ -325,79 +355,107 @@ class DPController:
         if unknown:
             raise ControllerError(f"DPController.set_state: unknown keys {sorted(unknown)}; "
                                   f"allowed: integral, prev_eta_d, prev_eta_dot_d, allocator")
-        z = _vec("integral", state["integral"]) if "integral" in state else self._z
+        z = _vec("integral", state["integral"]).tolist() if "integral" in state else self._z
         prev = {}
         for key in ("prev_eta_d", "prev_eta_dot_d"):
             current = getattr(self, "_" + key)
             value = state.get(key, current)
-            prev[key] = None if value is None else _vec(key, value)
+            prev[key] = None if value is None else _vec(key, value).tolist()
         if (prev["prev_eta_d"] is None) != (prev["prev_eta_dot_d"] is None):
             raise ControllerError("DPController.set_state: prev_eta_d and prev_eta_dot_d must both be set or None")
         if "allocator" in state:
             self.allocator.set_state(state["allocator"])
-        self._z = z.copy()
+        self._z = list(z)
         self._prev_eta_d, self._prev_eta_dot_d = prev["prev_eta_d"], prev["prev_eta_dot_d"]
 
     @property
     def integral(self) -> np.ndarray:
         """Integral state z (m s, m s, rad s; NED)."""
-        return self._z.copy()
+        return np.array(self._z)
 
     # -- control -------------------------------------------------------------------------------------------
-    def _reference_jumped(self, ref: Reference) -> bool:
+    def _reference_jumped(self, eta_d: list[float], eta_dot_d: list[float]) -> bool:
         if self._prev_eta_d is None:
             return False
-        pred = self._prev_eta_d + 0.5 * self.dt * (self._prev_eta_dot_d + ref.eta_dot_d)
-        d_pos = math.hypot(ref.eta_d[0] - pred[0], ref.eta_d[1] - pred[1])
-        d_psi = abs(float(wrap_angle(ref.eta_d[2] - pred[2])))
+        h = 0.5 * self.dt
+        (p0, p1, p2), (q0, q1, q2) = self._prev_eta_d, self._prev_eta_dot_d
+        d_pos = math.hypot(eta_d[0] - (p0 + h * (q0 + eta_dot_d[0])), eta_d[1] - (p1 + h * (q1 + eta_dot_d[1])))
+        d_psi = abs(_wrap(eta_d[2] - (p2 + h * (q2 + eta_dot_d[2]))))
         return d_pos > self.gains.reset_distance or d_psi > self.gains.reset_heading
 
-    def _clamp_integral(self) -> None:
-        n = math.hypot(self._z[0], self._z[1])
-        if n > self._z_radius:
-            self._z[:2] *= self._z_radius / n
-        self._z[2] = min(max(self._z[2], -self._z_yaw), self._z_yaw)
+    def _feedforward(self, ref: Reference) -> np.ndarray:
+        """tau_ff (a new array): the plan's force if the reference has one, else the model's (eq. 2.3.4)."""
+        if ref.tau_ff is not None:
+            return ref.tau_ff.copy()
+        if self._ff_key is None or self._ff_key[0] is not ref or self._ff_key[1] is not self.model:
+            self._ff = np.asarray(self.model.feedforward(ref.nu_d, ref.nu_dot_d), dtype=float)
+            self._ff_key = (ref, self.model)
+        return self._ff.copy()
 
     def step(self, eta, nu, ref: Reference) -> ControlOutput:
         """One sample: measured pose ``eta`` (m, m, rad), body velocity ``nu``, reference ``ref``."""
-        eta = _vec("eta", eta)
+        x, y, psi = _floats("eta", eta)
         nu = _vec("nu", nu)
         if not isinstance(ref, Reference):
             raise ControllerError(f"DPController.step: ref must be a controller.reference.Reference, "
                                   f"got {type(ref).__name__} (use source.at(t))")
-        jump = self._reference_jumped(ref)
+        eta_d = ref.eta_d.tolist()
+        eta_dot_d = ref.eta_dot_d.tolist()
+        jump = self._reference_jumped(eta_d, eta_dot_d)
         if jump:
-            self._z = np.zeros(3)
+            self._z = [0.0, 0.0, 0.0]
 
-        psi = float(eta[2])
         R = rotation(psi)
-        e = eta - ref.eta_d
-        e[2] = float(wrap_angle(e[2]))
-        e_dot = R @ nu - ref.eta_dot_d
-        RT = R.T
-        tau_pid = -self._kp * (RT @ e) - self._kd * (RT @ e_dot) - self._ki * (RT @ self._z)
-        tau_ff = ref.tau_ff.copy() if ref.tau_ff is not None else self.model.feedforward(ref.nu_d, ref.nu_dot_d)
-        tau = tau_ff + tau_pid
+        c, s = math.cos(psi), math.sin(psi)  # R's entries
+        e0, e1, e2 = x - eta_d[0], y - eta_d[1], _wrap(psi - eta_d[2])
+        w0, w1, w2 = R.dot(nu).tolist()  # R @ nu (.dot: the same product, less call overhead)
+        d0, d1, d2 = w0 - eta_dot_d[0], w1 - eta_dot_d[1], w2 - eta_dot_d[2]  # eta_dot - eta_dot_d
+        z0, z1, z2 = self._z
+        (kp0, kp1, kp2), (kd0, kd1, kd2), (ki0, ki1, ki2) = self._gains_f
+        # -Kp R^T e - Kd R^T e_dot - Ki R^T z; each R^T v as numpy's product with R.T computes it (from 0.0)
+        tau_pid = [
+            -kp0 * (0.0 + c * e0 + s * e1 + 0.0 * e2) - kd0 * (0.0 + c * d0 + s * d1 + 0.0 * d2)
+            - ki0 * (0.0 + c * z0 + s * z1 + 0.0 * z2),
+            -kp1 * (0.0 + -s * e0 + c * e1 + 0.0 * e2) - kd1 * (0.0 + -s * d0 + c * d1 + 0.0 * d2)
+            - ki1 * (0.0 + -s * z0 + c * z1 + 0.0 * z2),
+            -kp2 * (0.0 + 0.0 * e0 + 0.0 * e1 + 1.0 * e2) - kd2 * (0.0 + 0.0 * d0 + 0.0 * d1 + 1.0 * d2)
+            - ki2 * (0.0 + 0.0 * z0 + 0.0 * z1 + 1.0 * z2),
+        ]
+        tau_ff = self._feedforward(ref)
+        if tau_ff.shape == (3,):
+            f0, f1, f2 = tau_ff.tolist()
+            tau = np.array([f0 + tau_pid[0], f1 + tau_pid[1], f2 + tau_pid[2]])
+        else:  # a model whose feed-forward is not a 3-vector: numpy's broadcasting, as ever
+            tau = tau_ff + np.array(tau_pid)
 
         commands, tau_a, saturated = self.allocator.allocate(tau)
         tau_a = np.asarray(tau_a, dtype=float)
 
-        grow = np.array([math.hypot(e[0], e[1]) < self.gains.band_distance] * 2
-                        + [abs(e[2]) < self.gains.band_heading])
+        near = math.hypot(e0, e1) < self.gains.band_distance
+        g0, g1, g2 = near, near, abs(e2) < self.gains.band_heading
         if saturated:
-            short = R @ (tau - tau_a)
-            grow &= (-e * short) <= 0.0
-        self._z = self._z + np.where(grow, e, 0.0) * self.dt
-        self._clamp_integral()
-        self._prev_eta_d = ref.eta_d.copy()
-        self._prev_eta_dot_d = ref.eta_dot_d.copy()
+            s0, s1, s2 = R.dot(tau - tau_a).tolist()  # the shortfall in NED
+            g0, g1, g2 = g0 and -e0 * s0 <= 0.0, g1 and -e1 * s1 <= 0.0, g2 and -e2 * s2 <= 0.0
+        dt = self.dt
+        z0 = z0 + (e0 if g0 else 0.0) * dt
+        z1 = z1 + (e1 if g1 else 0.0) * dt
+        z2 = z2 + (e2 if g2 else 0.0) * dt
+        # anti-windup clamp: the horizontal part in norm, the yaw part in magnitude
+        n = math.hypot(z0, z1)
+        if n > self._z_radius:
+            q = self._z_radius / n
+            z0, z1 = z0 * q, z1 * q
+        z2 = min(max(z2, -self._z_yaw), self._z_yaw)
+        self._z = [z0, z1, z2]
+        self._prev_eta_d = eta_d
+        self._prev_eta_dot_d = eta_dot_d
         return ControlOutput(
             tau_desired=tau,
             tau_achieved=tau_a,
             commands=dict(commands),
-            eta_error=e,
+            eta_error=np.array([e0, e1, e2]),
             saturated=bool(saturated),
             tau_ff=tau_ff,
-            integral=self._z.copy(),
+            integral=np.array(self._z),
             reference_jump=jump,
         )

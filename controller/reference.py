@@ -23,6 +23,7 @@ Interpolation of a trajectory at sim time t, with samples t_0 < ... < t_{K-1}:
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -45,16 +46,36 @@ def wrap_angle(a):
     return math.pi - np.mod(math.pi - np.asarray(a, dtype=float), 2.0 * math.pi)
 
 
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    """``float(wrap_angle(a))`` for a Python float, bit for bit (float % is numpy's mod), without numpy."""
+    return math.pi - (math.pi - a) % _TWO_PI
+
+
 def rotation(psi: float) -> np.ndarray:
     """Rotation matrix R(psi) from body to NED (thesis eq. 2.2.3), shape (3, 3)."""
     c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return np.array((c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)).reshape(3, 3)  # flat: faster than nested lists
 
 
-def _vec3(name: str, value) -> np.ndarray:
-    a = np.array(value, dtype=float).reshape(-1)
-    if a.shape != (3,) or not np.all(np.isfinite(a)):
+_isfinite = math.isfinite
+
+
+def _vec3(name: str, value, wrap: bool = False) -> np.ndarray:
+    """``value`` as a read-only copy of shape (3,), all finite (else ControllerError); ``wrap``: element 2
+    wrapped to (-pi, pi]."""
+    a = np.array(value, dtype=float)
+    if a.shape != (3,):
+        a = a.reshape(-1)
+        if a.shape != (3,):
+            raise ControllerError(f"Reference.{name} must be 3 finite numbers, got {value!r}")
+    x, y, z = a.tolist()  # Python floats: checking three numbers with numpy costs more than the math
+    if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
         raise ControllerError(f"Reference.{name} must be 3 finite numbers, got {value!r}")
+    if wrap:
+        a[2] = _wrap(z)
     a.setflags(write=False)
     return a
 
@@ -76,13 +97,9 @@ class Reference:
 
     def __post_init__(self):
         for name in ("eta_d", "nu_d", "nu_dot_d", "eta_dot_d"):
-            object.__setattr__(self, name, _vec3(name, getattr(self, name)))
+            object.__setattr__(self, name, _vec3(name, getattr(self, name), wrap=name == "eta_d"))
         if self.tau_ff is not None:
             object.__setattr__(self, "tau_ff", _vec3("tau_ff", self.tau_ff))
-        eta = self.eta_d.copy()
-        eta[2] = float(wrap_angle(eta[2]))
-        eta.setflags(write=False)
-        object.__setattr__(self, "eta_d", eta)
 
     @classmethod
     def from_body(cls, eta_d, nu_d=(0.0, 0.0, 0.0), nu_dot_d=(0.0, 0.0, 0.0), tau_ff=None) -> Reference:
@@ -91,7 +108,9 @@ class Reference:
         nu_d = np.asarray(nu_d, dtype=float)
         if eta_d.shape != (3,) or nu_d.shape != (3,):
             raise ControllerError(f"eta_d and nu_d must have shape (3,), got {eta_d.shape} and {nu_d.shape}")
-        return cls(eta_d, nu_d, nu_dot_d, rotation(float(eta_d[2])) @ nu_d, tau_ff)
+        R = rotation(float(eta_d[2]))
+        # R.dot(v) is R @ v for a contiguous v (the same BLAS product), with less call overhead
+        return cls(eta_d, nu_d, nu_dot_d, R.dot(nu_d) if nu_d.flags.c_contiguous else R @ nu_d, tau_ff)
 
     @classmethod
     def hold(cls, eta_d) -> Reference:
@@ -131,7 +150,7 @@ def _interval_array(name: str, a, k: int) -> np.ndarray | None:
             f"TrajectoryReference: {name} must have shape ({k}, 3) (per sample) or ({k - 1}, 3) "
             f"(per interval), got {a.shape}"
         )
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ControllerError(f"TrajectoryReference: {name} contains NaN or inf")
     a.setflags(write=False)
     return a
@@ -167,6 +186,11 @@ class TrajectoryReference:
         self._tau = _interval_array("tau_ff", tau_ff, k) if k > 1 else None
         self._start = Reference.hold(eta[0])
         self._end = Reference.hold(eta[-1])
+        # ``at`` interpolates on Python floats: the same arithmetic as on the arrays, without numpy's
+        # per-call overhead on 3-vectors
+        self._tl, self._etal, self._nul = t.tolist(), eta.tolist(), nu.tolist()
+        self._nu_dotl = None if self._nu_dot is None else self._nu_dot.tolist()
+        self._taul = None if self._tau is None else self._tau.tolist()
 
     @classmethod
     def from_arrays(cls, t, eta, nu, nu_dot=None, tau_ff=None) -> TrajectoryReference:
@@ -203,28 +227,32 @@ class TrajectoryReference:
     def at(self, t: float) -> Reference:
         """The reference at sim time ``t`` (s)."""
         t = float(t)
-        ts = self._t
-        if len(ts) == 1 or t < ts[0]:
+        ts = self._tl
+        n = len(ts)
+        if n == 1 or t < ts[0]:
             return self._start
         if t > ts[-1]:
             return self._end
-        k = min(int(np.searchsorted(ts, t, side="right")) - 1, len(ts) - 2)
+        k = min(bisect_right(ts, t) - 1, n - 2)  # = np.searchsorted(ts, t, side="right") - 1
         dt = ts[k + 1] - ts[k]
         s = (t - ts[k]) / dt
-        e0, e1 = self._eta[k], self._eta[k + 1]
-        eta = (1.0 - s) * e0 + s * e1
-        eta[2] = e0[2] + s * float(wrap_angle(e1[2] - e0[2]))
-        nu = (1.0 - s) * self._nu[k] + s * self._nu[k + 1]
-        n = len(ts)
-        if self._nu_dot is None:
-            nu_dot = (self._nu[k + 1] - self._nu[k]) / dt
+        r = 1.0 - s
+        e0, e1 = self._etal[k], self._etal[k + 1]
+        eta = [r * e0[0] + s * e1[0], r * e0[1] + s * e1[1], e0[2] + s * _wrap(e1[2] - e0[2])]
+        v0, v1 = self._nul[k], self._nul[k + 1]
+        nu = [r * v0[i] + s * v1[i] for i in range(3)]
+        if self._nu_dotl is None:
+            nu_dot = [(v1[i] - v0[i]) / dt for i in range(3)]
         else:
-            nu_dot = self._interp(self._nu_dot, n, k, s)
-        tau = None if self._tau is None else self._interp(self._tau, n, k, s)
+            nu_dot = self._interp(self._nu_dotl, n, k, s)
+        tau = None if self._taul is None else self._interp(self._taul, n, k, s)
         return Reference.from_body(eta, nu, nu_dot, tau)
 
     @staticmethod
-    def _interp(a: np.ndarray, n: int, k: int, s: float) -> np.ndarray:
-        if a.shape[0] == n:
-            return (1.0 - s) * a[k] + s * a[k + 1]
+    def _interp(a: list, n: int, k: int, s: float) -> list:
+        """Row k of ``a`` (per interval), or linear between rows k and k+1 (per sample); lists of floats."""
+        if len(a) == n:
+            r = 1.0 - s
+            a0, a1 = a[k], a[k + 1]
+            return [r * a0[i] + s * a1[i] for i in range(3)]
         return a[k]

@@ -52,6 +52,8 @@ def _plain(value: Any) -> Any:
         return value
     if t is tuple or t is list:
         return [v if type(v) in _SCALARS else _plain(v) for v in value]
+    if t is dict:
+        return {str(k): v if type(v) in _SCALARS else _plain(v) for k, v in value.items()}
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, tuple):

@@ -1,0 +1,1 @@
+"""Micro-benchmarks of Berth's per-step hot path (run with ``python -m benchmarks.<name>``)."""
