@@ -19,7 +19,7 @@ import numpy as np
 import rerun as rr
 
 from fmus.params import load_vessel
-from messages.participant import Participant, ParticipantArgs, join_run
+from messages.participant import Participant, ParticipantArgs, serve
 from messages.recording import ENTITY
 from messages.types import Plan, PlanAck, ThrusterCommand, VesselState
 
@@ -241,8 +241,4 @@ def run_participant(p: Participant) -> int:
 
 def main(args: ParticipantArgs) -> int:
     """Join run ``args.run`` as the controller and serve it until the run ends."""
-    p = join_run(args, _log)
-    try:
-        return run_participant(p)
-    finally:
-        p.close()
+    return serve(args, run_participant, _log)

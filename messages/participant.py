@@ -25,7 +25,7 @@ from .scenario import Scenario, scenario_from_dict
 from .types import Event, ParticipantInfo, RunInfo
 
 __all__ = ["ParticipantArgs", "add_participant_args", "participant_args", "Participant", "join_run", "setup_logging",
-           "participant_main"]
+           "participant_main", "serve"]
 
 
 @dataclass(frozen=True)
@@ -166,6 +166,16 @@ def join_run(args: ParticipantArgs, log: logging.Logger | None = None) -> Partic
     bus.watch_alive(on_alive, "orchestrator")
     bus.subscribe(bus.keys.event, Event, on_event)
     return p
+
+
+def serve(args: ParticipantArgs, run, log: logging.Logger | None = None) -> int:
+    """Join the run, hand the Participant to ``run`` until the run ends, then leave cleanly (the last
+    recording segment is sent and the session closed, whatever ``run`` did)."""
+    p = join_run(args, log)
+    try:
+        return run(p)
+    finally:
+        p.close()
 
 
 def participant_main(role: str, description: str, run, argv: list[str] | None = None) -> int:

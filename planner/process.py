@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import rerun as rr
 
-from messages.participant import Participant, ParticipantArgs, join_run
+from messages.participant import Participant, ParticipantArgs, serve
 from messages.recording import ENTITY
 from messages.types import Obstacles, Plan, PlanAck, VesselState
 
@@ -236,8 +236,4 @@ def run_participant(p: Participant) -> int:
 
 def main(args: ParticipantArgs) -> int:
     """Join run ``args.run`` as the planner and serve it until the run ends."""
-    p = join_run(args, _log)
-    try:
-        return run_participant(p)
-    finally:
-        p.close()
+    return serve(args, run_participant, _log)

@@ -17,7 +17,7 @@ import rerun as rr
 import shapely
 from shapely.geometry import Point, Polygon
 
-from messages.participant import Participant, ParticipantArgs, join_run
+from messages.participant import Participant, ParticipantArgs, serve
 from messages.types import ObstacleTrack, Obstacles, VesselState
 from messages.world import obstacle_polygon_at, obstacle_velocity_at
 
@@ -95,8 +95,5 @@ def run_participant(p: Participant) -> int:
 
 
 def main(args: ParticipantArgs) -> int:
-    p = join_run(args, _log)
-    try:
-        return run_participant(p)
-    finally:
-        p.close()
+    """Join run ``args.run`` as the sensor and serve it until the run ends."""
+    return serve(args, run_participant, _log)
