@@ -97,9 +97,10 @@ class FmuPlant:
         self._extra_vrs = list(self.extra_outputs.values())
         self._extra_names = list(self.extra_outputs)
         self._all_out = self.output_vrs + self._extra_vrs
-        self._unzip = Path(unzip_dir) if unzip_dir else None
+        self._unzip = Path(unzip_dir).resolve() if unzip_dir else None  # fmpy needs an absolute path (file URI)
         self._own_unzip = False
         self.fmu: FMU2Slave | None = None
+        self._instantiated = False
         self.t = 0.0
 
     # -- the one checked call ---------------------------------------------------------------------
@@ -108,8 +109,9 @@ class FmuPlant:
             return getattr(self.fmu, fn_name)(*args)
         except FMICallException as exc:
             raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} failed at t = {self.t:.3f} s: {exc}") from None
-        except OSError as exc:
-            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} crashed at t = {self.t:.3f} s: {exc}") from None
+        except (OSError, ValueError) as exc:
+            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} failed at t = {self.t:.3f} s: "
+                             f"{type(exc).__name__}: {exc}") from None
 
     def setup(self, parameters: Mapping[str, float], start_time: float = 0.0) -> None:
         """Extract, instantiate and initialise the FMU with ``parameters`` (by role)."""
@@ -127,6 +129,7 @@ class FmuPlant:
         )
         self.t = start_time
         self._call("instantiate")
+        self._instantiated = True
         self._call("setupExperiment", None, start_time)
         self._call("enterInitializationMode")
         unknown = [r for r in parameters if r not in self.param_vrs]
@@ -158,13 +161,14 @@ class FmuPlant:
         return list(vals[:n]), dict(zip(self._extra_names, vals[n:]))
 
     def close(self) -> None:
-        if self.fmu is not None:
+        if self.fmu is not None and self._instantiated:  # freeing an instance that never was crashes the host
             for fn in ("terminate", "freeInstance"):
                 try:
                     getattr(self.fmu, fn)()
                 except Exception:
                     pass
-            self.fmu = None
+        self.fmu = None
+        self._instantiated = False
         if self._own_unzip and self._unzip is not None:
             shutil.rmtree(self._unzip, ignore_errors=True)
             self._unzip = None

@@ -19,9 +19,10 @@ def env_for(fmu_dir: Path) -> dict[str, str]:
     return env
 
 
-def berth(*args, fmu_dir: Path, timeout: float = 600, check_rc: int | None = None) -> subprocess.CompletedProcess:
-    """Run ``berth ARGS`` to completion in the repository root."""
-    res = subprocess.run([sys.executable, "-m", "berth.cli", *map(str, args)], cwd=ROOT, env=env_for(fmu_dir),
+def berth(*args, fmu_dir: Path, timeout: float = 600, check_rc: int | None = None,
+          cwd: Path = ROOT) -> subprocess.CompletedProcess:
+    """Run ``berth ARGS`` to completion (in the repository root unless ``cwd``)."""
+    res = subprocess.run([sys.executable, "-m", "berth.cli", *map(str, args)], cwd=cwd, env=env_for(fmu_dir),
                          capture_output=True, text=True, timeout=timeout)
     if check_rc is not None and res.returncode != check_rc:
         raise AssertionError(f"berth {' '.join(map(str, args))} exited {res.returncode}, expected {check_rc}\n"

@@ -242,3 +242,11 @@ def test_realtime_pace(fmu_dir, tmp_path):
     # paced: never faster than asked (it can only be slower on a loaded machine)
     assert s["real_time_factor"] <= 25 * 1.05
     assert math.isclose(s["sim_time_s"], 10.0)
+
+
+def test_relative_run_directory_works_like_make_demo(fmu_dir, tmp_path):
+    # make demo passes --out runs/demo: relative paths must reach fmpy as absolute ones
+    berth("run", MILLI, "--out", "runs/rel", "--max-time", "2", fmu_dir=fmu_dir, check_rc=1, cwd=tmp_path)
+    s = summary(tmp_path / "runs" / "rel")
+    assert s["steps"] == 20 and s["exit_reason"] == "time_limit"
+    assert (tmp_path / "runs" / "rel" / "recording.rrd").is_file()
