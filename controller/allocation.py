@@ -83,6 +83,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from controller._checks import floats3, vec3
 from controller.errors import ControllerError
 
 __all__ = [
@@ -178,31 +179,17 @@ class Allocator(ABC):
         """Back to the initial state."""
 
 
-_isfinite = math.isfinite
-_F64 = np.dtype(np.float64)
+
+
+_TAU = "allocate: tau must be 3 finite numbers [X, Y, N]"
 
 
 def _check_tau(tau) -> np.ndarray:
-    if type(tau) is np.ndarray and tau.dtype is _F64 and tau.shape == (3,):
-        t = tau.copy()  # what np.array(tau, dtype=float).reshape(-1) gives, faster
-    else:
-        t = np.array(tau, dtype=float).reshape(-1)
-        if t.shape != (3,):
-            raise ControllerError(f"allocate: tau must be 3 finite numbers [X, Y, N], got {tau!r}")
-    x, y, z = t.tolist()  # three math.isfinite calls cost less than np.all(np.isfinite(t))
-    if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
-        raise ControllerError(f"allocate: tau must be 3 finite numbers [X, Y, N], got {tau!r}")
-    return t
+    return vec3(tau, _TAU)
 
 
 def _tau_floats(tau) -> list[float]:
-    """``_check_tau(tau)`` as a list of 3 Python floats."""
-    if type(tau) is np.ndarray and tau.dtype is _F64 and tau.shape == (3,):
-        t = tau.tolist()
-        x, y, z = t
-        if _isfinite(x) and _isfinite(y) and _isfinite(z):
-            return t
-    return _check_tau(tau).tolist()
+    return floats3(tau, _TAU)
 
 
 def _clip(v: float, lo: float, hi: float) -> float:

@@ -61,8 +61,9 @@ from typing import Callable
 import numpy as np
 
 from controller.allocation import Allocator, AllocationSettings, make_allocator
+from controller._checks import floats3, vec3
 from controller.errors import ControllerError
-from controller.reference import Reference, _wrap, rotation, wrap_angle
+from controller.reference import Reference, _wrap, rotation
 
 __all__ = [
     "ControlModel",
@@ -261,32 +262,14 @@ class ControlOutput:
 
 # -- controller ----------------------------------------------------------------------------------------------
 
-_isfinite = math.isfinite
-_F64 = np.dtype(np.float64)
 
 
 def _vec(name: str, value) -> np.ndarray:
-    """``value`` as a new float array of shape (3,), all finite, else ControllerError."""
-    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (3,):
-        a = value.copy()  # what np.array(value, dtype=float).reshape(-1) gives, faster
-    else:
-        a = np.array(value, dtype=float).reshape(-1)
-        if a.shape != (3,):
-            raise ControllerError(f"DPController: {name} must be 3 finite numbers, got {value!r}")
-    x, y, z = a.tolist()  # three math.isfinite calls cost less than np.all(np.isfinite(a))
-    if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
-        raise ControllerError(f"DPController: {name} must be 3 finite numbers, got {value!r}")
-    return a
+    return vec3(value, f"DPController: {name} must be 3 finite numbers")
 
 
 def _floats(name: str, value) -> list[float]:
-    """``_vec(name, value)`` as a list of 3 Python floats."""
-    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (3,):
-        v = value.tolist()
-        x, y, z = v
-        if _isfinite(x) and _isfinite(y) and _isfinite(z):
-            return v
-    return _vec(name, value).tolist()
+    return floats3(value, f"DPController: {name} must be 3 finite numbers")
 
 
 class DPController:

@@ -29,6 +29,7 @@ from typing import Protocol
 
 import numpy as np
 
+from controller._checks import vec3
 from controller.errors import ControllerError
 
 __all__ = [
@@ -60,20 +61,13 @@ def rotation(psi: float) -> np.ndarray:
     return np.array((c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)).reshape(3, 3)  # flat: faster than nested lists
 
 
-_isfinite = math.isfinite
 
 
 def _vec3(name: str, value, wrap: bool = False) -> np.ndarray:
     """``value`` as a read-only copy of shape (3,), all finite (else ControllerError); ``wrap``: element 2
     wrapped to (-pi, pi]."""
-    a = np.array(value, dtype=float)
-    if a.shape != (3,):
-        a = a.reshape(-1)
-        if a.shape != (3,):
-            raise ControllerError(f"Reference.{name} must be 3 finite numbers, got {value!r}")
-    x, y, z = a.tolist()  # Python floats: checking three numbers with numpy costs more than the math
-    if not (_isfinite(x) and _isfinite(y) and _isfinite(z)):
-        raise ControllerError(f"Reference.{name} must be 3 finite numbers, got {value!r}")
+    a = vec3(value, f"Reference.{name} must be 3 finite numbers")
+    z = float(a[2])
     if wrap:
         a[2] = _wrap(z)
     a.setflags(write=False)

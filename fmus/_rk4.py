@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-__all__ = ["substeps", "finite_floats"]
+__all__ = ["substeps", "finite_floats", "check_current"]
 
 
 def substeps(t_span: float, h_int: float) -> tuple[int, float]:
@@ -37,3 +37,13 @@ def finite_floats(values: Sequence[float], size: int, what: str) -> list[float]:
         i = next(i for i, c in enumerate(out) if not math.isfinite(c))
         raise ValueError(f"{what}[{i}] = {out[i]!r} is not finite")
     return out
+
+
+def check_current(speed: float, direction: float) -> tuple[float, float]:
+    """A constant ocean current (speed m/s >= 0, direction rad it flows towards) as floats; ValueError if bad."""
+    speed, direction = float(speed), float(direction)
+    if not (math.isfinite(speed) and speed >= 0.0):
+        raise ValueError(f"current_speed must be a finite speed >= 0 m/s, got {speed!r}")
+    if not math.isfinite(direction):
+        raise ValueError(f"current_direction must be a finite angle in rad, got {direction!r}")
+    return speed, direction

@@ -35,9 +35,9 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 try:
-    from ._rk4 import finite_floats, substeps
+    from ._rk4 import check_current, finite_floats, substeps
 except ImportError:  # flat inside the FMU
-    from _rk4 import finite_floats, substeps
+    from _rk4 import check_current, finite_floats, substeps
 
 if TYPE_CHECKING:
     from fmus.params import NorthernClipperParams
@@ -122,11 +122,7 @@ class NorthernClipperModel:
                  "_amin", "_amax", "_rate")
 
     def __init__(self, p: NorthernClipperParams, current_speed: float = 0.0, current_direction: float = 0.0):
-        current_speed, current_direction = float(current_speed), float(current_direction)
-        if not (math.isfinite(current_speed) and current_speed >= 0.0):
-            raise ValueError(f"current_speed must be a finite speed >= 0 m/s, got {current_speed!r}")
-        if not math.isfinite(current_direction):
-            raise ValueError(f"current_direction must be a finite angle in rad, got {current_direction!r}")
+        current_speed, current_direction = check_current(current_speed, current_direction)
         self.p = p
         self.current_speed = current_speed
         self.current_direction = current_direction

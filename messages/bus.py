@@ -14,7 +14,7 @@ import logging
 import queue
 import socket
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
@@ -241,7 +241,3 @@ class Bus:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def endpoints_help(endpoints: Sequence[str]) -> str:
-    return ", ".join(endpoints) if endpoints else "(none)"

@@ -25,7 +25,7 @@ from typing import Any, Callable, NamedTuple, TypeVar
 import numpy as np
 
 from .errors import MessageError
-from .types import MESSAGE_TYPES, SCHEMA_VERSION
+from .types import SCHEMA_VERSION
 
 __all__ = ["encode", "decode", "safe_decode", "to_wire", "from_wire"]
 
@@ -346,8 +346,3 @@ def safe_decode(payload: Any, cls: type[T], key: str, log: logging.Logger | None
     except MessageError as exc:
         (log or _log).error("rejected message: %s", exc)
         return None
-
-
-def message_type(name: str) -> type:
-    """The message class of wire type ``name``."""
-    return MESSAGE_TYPES[name]

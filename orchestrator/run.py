@@ -44,7 +44,7 @@ from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_ov
 from messages.types import Event, Plan, RunInfo, ThrusterCommand, VesselState
 from messages.world import obstacle_polygon_at
 
-from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantError, StartupError
+from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantError
 from .metrics import DockMonitor, clearance, hull_vertices, percentiles
 from .plant import FmuPlant, PlantPorts
 from .supervisor import Supervisor
