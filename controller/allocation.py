@@ -92,6 +92,7 @@ __all__ = [
     "Allocator",
     "MilliAmpereAllocator",
     "ClipperAllocator",
+    "TauAllocator",
     "make_allocator",
     "legal_angle",
 ]
@@ -655,6 +656,24 @@ class ClipperAllocator(Allocator):
         f0, f1, f2 = f.tolist()
         values = {"f1": f0, "f2": f1, "f3": f2, "alpha1": float(alpha[0]), "alpha2": float(alpha[1])}
         return AllocationResult({name: values[name] for name in self.command_names}, tau_a, saturated)
+
+
+class TauAllocator(Allocator):
+    """A plant that takes the generalized force itself (``vessel.inputs = "tau_body"``): the commands are
+    ``X, Y, N``, the demanded tau clipped per DOF to the vessel's capacity ``tau_max`` (that of its thrusters,
+    from the vessel's own allocator), so a tau plant gets no more force than the vessel has."""
+
+    command_names = ("X", "Y", "N")
+
+    def __init__(self, params, dt: float = 0.1, settings: AllocationSettings | None = None):
+        self.tau_max = np.array(make_allocator(params, dt, settings).tau_max, dtype=float)
+        self._tm = self.tau_max.tolist()
+
+    def allocate(self, tau) -> AllocationResult:
+        X, Y, N = _tau_floats(tau)
+        tx, ty, tn = self._tm
+        a = [_clip(X, -tx, tx), _clip(Y, -ty, ty), _clip(N, -tn, tn)]
+        return AllocationResult({"X": a[0], "Y": a[1], "N": a[2]}, np.array(a), a != [X, Y, N])
 
 
 def make_allocator(params, dt: float = 0.1, settings: AllocationSettings | None = None, **kwargs) -> Allocator:

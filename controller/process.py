@@ -5,6 +5,13 @@ command k. In ``dp`` mode: tau = tau_ff + R^T(psi) tau_PID (thesis 2.3.3-2.3.5),
 thrusters, tracking the scenario's target pose (no planner) or the latest plan (interpolated; the plan's
 forces as feed-forward). In ``open_loop`` mode it replays the plan's thruster commands (thesis 4.1).
 
+The plant's interface profile (``vessel.inputs``) decides what a command holds: per-thruster commands
+(allocated), or the generalized force itself (``X, Y, N`` in the body frame, or ``F_north, F_east, N``),
+clipped to the vessel's thruster capacity. For a plant that measures the pose only (``vessel.outputs =
+"eta"``) a passive observer (``controller.observer``) estimates ν; the controller uses the estimate and
+publishes it on ``estimate`` at every controller instant, before it waits for a plan, and the planner plans
+from it.
+
 In lockstep it answers every controller instant exactly once (a re-sent state gets the same command again),
 and at the instant a plan takes effect (planning instant + ``planner.latency_steps``) it waits for that plan,
 so the run does not depend on how long a solve takes. In realtime it acts on the newest state and plan.
@@ -19,11 +26,14 @@ import numpy as np
 import rerun as rr
 
 from fmus.params import load_vessel
+from plant.interface import command_roles
 from messages.participant import Participant, ParticipantArgs, serve
 from messages.recording import ENTITY
 from messages.types import Plan, PlanAck, ThrusterCommand, VesselState
 
-from .dp import DPController, default_gains
+from .allocation import TauAllocator
+from .dp import DPController, control_model, default_gains
+from .observer import PassiveObserver, observer_gains
 from .reference import PoseReference, TrajectoryReference
 
 __all__ = ["ControllerLoop", "main"]
@@ -58,7 +68,21 @@ class ControllerLoop:
         self.params = replace(params, control={**params.control, **tuning}) if tuning else params
         self.dt = 1.0 / sc.control.rate_hz
         self.every = sc.steps_per_control
-        self.dp = DPController(self.params, default_gains(self.params), self.dt)
+        self.inputs = sc.vessel.inputs
+        self.command_names = command_roles(params.commands, self.inputs)
+        model = control_model(self.params)
+        allocator = TauAllocator(self.params, self.dt) if self.inputs != "thrusters" else None
+        self.dp = DPController(self.params, default_gains(self.params, model, allocator), self.dt, model=model,
+                               allocator=allocator)
+        self.observer: PassiveObserver | None = None
+        if sc.estimates_velocity:
+            c = self.params.control
+            omega = (sc.control.observer_bandwidth,) * 3 if sc.control.observer_bandwidth else c["observer_omega"]
+            gains = observer_gains(model.inertia, omega, float(c.get("observer_zeta", 1.0)),
+                                   float(c.get("observer_bias_time_s", 1000.0)))
+            self.observer = PassiveObserver(model.inertia, model.linear_damping(), gains, self.dt)
+        self._estimate: VesselState | None = None
+        self._feedback_warned = False
         self._synced = False
         self.planned = "planner" in sc.roles
         self.open_loop = sc.control.mode == "open_loop"
@@ -70,15 +94,16 @@ class ControllerLoop:
         self.plans_applied = 0
         self._alpha0: np.ndarray | None = None
         # commands that keep their last value when a replayed plan has run out (azimuth angles)
-        self._held = [i for i, n in enumerate(params.commands) if n.startswith("alpha")]
+        self._held = [i for i, n in enumerate(params.commands) if n.startswith("alpha")] if self.inputs == "thrusters" else []
         self.last: ThrusterCommand | None = None
-        cmd_names = tuple(self.params.commands)
         self.cols = {
             ENTITY.tau: _Columns(("X", "Y", "N")),
             ENTITY.tau_achieved: _Columns(("X", "Y", "N")),
-            ENTITY.commands: _Columns(cmd_names),
+            ENTITY.commands: _Columns(self.command_names),
             ENTITY.tracking_error: _Columns(("x", "y", "psi")),
         }
+        if self.observer is not None:
+            self.cols[ENTITY.nu_hat] = _Columns(("u", "v", "r"))
         self._flushed_t = 0.0
 
     def plan_needed(self, step: int) -> int | None:
@@ -108,6 +133,12 @@ class ControllerLoop:
             self.reference = TrajectoryReference.from_arrays(plan.times, plan.eta, plan.nu, tau_ff=plan.tau)
 
     def _replay(self, t: float) -> tuple[dict[str, float], tuple[float, float, float]]:
+        if self.inputs != "thrusters":  # a tau plant replays the planned body force
+            p = self.plan
+            i = -1 if p is None else int(np.searchsorted(p.times, t + 1e-9, side="right")) - 1
+            tau = p.tau[i] if p is not None and 0 <= i < len(p.tau) else np.zeros(3)
+            values, tau_a, _ = self.dp.allocator.allocate(tau)
+            return values, tuple(float(x) for x in tau_a)
         names = self.params.commands
         p = self.plan
         if p is None or len(p.commands) == 0:
@@ -131,6 +162,28 @@ class ControllerLoop:
         by_name = dict(zip(p.command_names, row))
         return {n: float(by_name.get(n, 0.0)) for n in names}, tuple(float(x) for x in tau)
 
+    def estimate(self, st: VesselState) -> VesselState | None:
+        """The observer's estimate for controller instant ``st`` (None without an observer, off an instant, or
+        for a stale state); a repeated state gets the same estimate. Call before ``on_state``."""
+        if self.observer is None or st.step % self.every != 0:
+            return None
+        if self._estimate is not None and st.step <= self._estimate.step:
+            return self._estimate if st.step == self._estimate.step else None
+        tau = self.last.tau if self.last is not None else (0.0, 0.0, 0.0)
+        _, nu_hat = self.observer.update(st.eta, tau)
+        self._estimate = VesselState(step=st.step, t=st.t, eta=st.eta, nu=tuple(float(v) for v in nu_hat),
+                                     extras=st.extras)
+        self.cols[ENTITY.nu_hat].add(st.t, nu_hat)
+        return self._estimate
+
+    def _wire(self, values: dict[str, float], psi: float) -> dict[str, float]:
+        """Body-frame tau commands as the plant takes them (tau_ned: rotated into NED with the measured heading)."""
+        if self.inputs != "tau_ned":
+            return values
+        c, s = np.cos(psi), np.sin(psi)
+        X, Y = values["X"], values["Y"]
+        return {"F_north": float(c * X - s * Y), "F_east": float(s * X + c * Y), "N": values["N"]}
+
     def on_state(self, st: VesselState) -> ThrusterCommand | None:
         """The command for ``st`` (None when ``st`` is not a controller instant or is stale)."""
         if st.step % self.every != 0:
@@ -140,6 +193,11 @@ class ControllerLoop:
                 return self.last
             if st.step < self.last.step:
                 return None
+        if self.observer is not None:
+            est = self.estimate(st)
+            st = est if est is not None else st
+        if st.nu is None:
+            raise ValueError("the plant reports no velocity and no observer runs: set control.observer = 'passive'")
         if not self._synced:
             self._sync_actuators(st)
         if self.reference is None:
@@ -149,20 +207,22 @@ class ControllerLoop:
                 alpha = [st.extras.get(f"{self.params.commands[i]}_actual") for i in self._held]
                 self._alpha0 = np.asarray(alpha, dtype=float) if None not in alpha else None
             values, tau = self._replay(st.t)
+            values = self._wire(values, st.eta[2])
             cmd = ThrusterCommand(step=st.step, t=st.t, values=values, source="open_loop", tau=tau)
             self.last = cmd
-            self.cols[ENTITY.commands].add(st.t, [values[n] for n in self.params.commands])
+            self.cols[ENTITY.commands].add(st.t, [values[n] for n in self.command_names])
             self.cols[ENTITY.tau_achieved].add(st.t, tau)
             if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
                 self.flush(st.t)
             return cmd
         out = self.dp.step(np.asarray(st.eta), np.asarray(st.nu), self.reference.at(st.t))
-        cmd = ThrusterCommand(step=st.step, t=st.t, values={k: float(v) for k, v in out.commands.items()},
-                              source="dp", tau=tuple(float(x) for x in out.tau_achieved))
+        values = self._wire({k: float(v) for k, v in out.commands.items()}, st.eta[2])
+        cmd = ThrusterCommand(step=st.step, t=st.t, values=values, source="dp",
+                              tau=tuple(float(x) for x in out.tau_achieved))
         self.last = cmd
         self.cols[ENTITY.tau].add(st.t, out.tau_desired)
         self.cols[ENTITY.tau_achieved].add(st.t, out.tau_achieved)
-        self.cols[ENTITY.commands].add(st.t, [cmd.values[n] for n in self.params.commands])
+        self.cols[ENTITY.commands].add(st.t, [cmd.values[n] for n in self.command_names])
         self.cols[ENTITY.tracking_error].add(st.t, out.eta_error)
         if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
             self.flush(st.t)
@@ -171,7 +231,13 @@ class ControllerLoop:
     def _sync_actuators(self, st: VesselState) -> None:
         """Start the allocator from the plant's actual azimuth angles (reported as extra outputs)."""
         self._synced = True
-        alpha = [st.extras.get(f"alpha{i}_actual") for i in (1, 2)]
+        if not self._held:
+            return
+        alpha = [st.extras.get(f"{self.params.commands[i]}_actual") for i in self._held]
+        if any(a is None for a in alpha):
+            _log.warning("the plant reports no azimuth angles (roles %s): the allocator starts from 0 rad and "
+                         "assumes the azimuths follow their commands; map them in [vessel.ports]",
+                         ", ".join(f"{self.params.commands[i]}_actual" for i in self._held))
         if all(a is not None for a in alpha):
             state = self.dp.state()
             state["allocator"] = {**state.get("allocator", {}), "alpha": alpha}
@@ -217,6 +283,9 @@ def run_participant(p: Participant) -> int:
             pending[plan.step] = plan
 
     for st in p.incoming(states):
+        est = loop.estimate(st)
+        if est is not None:
+            p.bus.publish(p.bus.keys.estimate, est)
         if not p.lockstep:
             take_plans(None)
             newest = [m for m in pending.values() if isinstance(m, Plan)]

@@ -5,6 +5,7 @@
 | ``scenario``        | orchestrator (queryable)    | RunInfo: run id, pace, scenario  |
 | ``state``           | orchestrator -> all         | VesselState                      |
 | ``command``         | controller -> orchestrator  | ThrusterCommand                  |
+| ``estimate``        | controller -> planner, all  | VesselState, nu from the observer (eta-only plants) |
 | ``plan``            | planner -> controller, all  | Plan                             |
 | ``plan_ack``        | planner -> controller       | PlanAck (plan kept at an instant)|
 | ``obstacles``       | sensor -> planner           | Obstacles                        |
@@ -56,6 +57,10 @@ class RunKeys:
     @property
     def command(self) -> str:
         return f"{self.prefix}/command"
+
+    @property
+    def estimate(self) -> str:
+        return f"{self.prefix}/estimate"
 
     @property
     def plan(self) -> str:

@@ -55,7 +55,9 @@ class ENTITY:
     plan_path = "world/plan/path"
     plan_hulls = "world/plan/hulls"
     eta = "plots/eta"          # /x, /y, /psi
-    nu = "plots/nu"            # /u, /v, /r
+    nu = "plots/nu"            # /u, /v, /r (the plant's, where it has one)
+    nu_hat = "plots/nu_hat"    # /u, /v, /r: the observer's estimate (pose-only plants)
+    nu_error = "plots/nu_error"  # /u, /v, /r: estimate - plant
     error = "plots/error"      # /position_m, /heading_deg
     tau = "controller/tau"     # /X, /Y, /N (desired) and controller/tau_achieved/...
     tau_achieved = "controller/tau_achieved"
@@ -76,6 +78,7 @@ def default_blueprint():
                 rrb.Vertical(
                     rrb.TimeSeriesView(origin=f"/{ENTITY.eta}", name="η = [x, y, ψ]"),
                     rrb.TimeSeriesView(origin=f"/{ENTITY.nu}", name="ν = [u, v, r]"),
+                    rrb.TimeSeriesView(origin=f"/{ENTITY.nu_error}", name="ν estimate error"),
                     rrb.TimeSeriesView(origin=f"/{ENTITY.error}", name="error to the dock"),
                     name="Vessel",
                 ),

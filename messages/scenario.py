@@ -30,6 +30,7 @@ __all__ = [
     "METHODS",
     "CONTROL_MODES",
     "VesselConfig",
+    "PortConfig",
     "HarborConfig",
     "ObstacleConfig",
     "StartConfig",
@@ -51,6 +52,10 @@ METHODS = ("none", "direct", "A", "B")
 harbor, the baseline; A = tangential decomposition + switched OCP; B = road map + warm-started OCP)."""
 CONTROL_MODES = ("dp", "open_loop")
 VESSEL_MODELS = ("milliampere", "northern_clipper")
+PLANT_INPUTS = ("thrusters", "tau_body", "tau_ned")
+PLANT_OUTPUTS = ("eta_nu", "eta")
+FMI_VERSIONS = ("2.0", "3.0")
+OBSERVERS = ("auto", "none", "passive")
 OBSTACLE_KINDS = ("known", "hidden", "moving")
 PACES = ("lockstep", "realtime")
 
@@ -59,14 +64,37 @@ Pose = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
+class PortConfig:
+    """One entry of ``[vessel.ports]``: a role bound to an FMU variable (a plain string is the variable)."""
+
+    variable: str
+    """The FMU variable's name."""
+    factor: float | None = None
+    """SI = factor * value + offset; overrides the FMU's declared unit (as OSP's linear transformations)."""
+    offset: float | None = None
+
+
+@dataclass(frozen=True)
 class VesselConfig:
     model: str
     """Vessel model: parameters and hull from fmus/data/<model>.toml (milliampere | northern_clipper)."""
     fmu: str = ""
-    """The plant FMU; empty = build/fmus/<MilliAmpere|NorthernClipper>.fmu (from `berth build-fmus`)."""
-    ports: dict[str, str] = field(default_factory=dict)
-    """Role -> FMU variable name, for an FMU whose variables are named differently (roles: x y psi u v r,
-    the vessel's command names, x0 y0 psi0 u0 v0 r0 current_speed current_direction)."""
+    """The plant FMU; empty = Berth's own FMU of the model (see ``fmi_version``), from `berth build-fmus`."""
+    fmi_version: str = "2.0"
+    """Which of Berth's own FMUs when ``fmu`` is empty: "2.0" (build/fmus/<Model>.fmu) or "3.0"
+    (build/fmus/fmi3/<Model>.fmu). A given ``fmu`` may be FMI 1.0, 2.0 or 3.0 co-simulation."""
+    inputs: str = "thrusters"
+    """The plant's inputs: thrusters (the vessel's per-thruster commands) | tau_body (X, Y, N in the body
+    frame) | tau_ned (F_north, F_east, N)."""
+    outputs: str = "eta_nu"
+    """The plant's outputs: eta_nu (pose and body velocity) | eta (pose only; the controller runs an observer)."""
+    ports: dict[str, PortConfig] = field(default_factory=dict)
+    """Role -> FMU variable (a name, or {variable, factor, offset}); roles not listed are looked up under their
+    own name. Roles: see plant/interface.py and the README's "Swap in your own plant"."""
+    start_tolerance_m: float = 0.05
+    """How far the plant's first position may be from start.pose (m)."""
+    start_tolerance_deg: float = 0.5
+    """How far the plant's first heading may be from start.pose (deg)."""
 
 
 @dataclass(frozen=True)
@@ -151,6 +179,11 @@ class ControlConfig:
     """DP closed-loop natural frequencies per DOF (rad/s); default from the vessel file."""
     zeta: tuple[float, float, float] | None = None
     integral_ratio: float | None = None
+    observer: str = "auto"
+    """State estimation: auto (the passive observer when vessel.outputs = "eta", none otherwise) | passive
+    (Fossen's nonlinear passive observer, tuned in fmus/data/<model>.toml [observer]) | none."""
+    observer_bandwidth: float | None = None
+    """Observer bandwidth (rad/s); default from the vessel file."""
 
 
 @dataclass(frozen=True)
@@ -222,6 +255,11 @@ class Scenario:
         return self.planner.method != "none" and any(o.kind != "known" for o in self.obstacles)
 
     @property
+    def estimates_velocity(self) -> bool:
+        """The controller runs the observer and publishes ``estimate``; the planner plans from it."""
+        return self.control.observer == "passive" or (self.control.observer == "auto" and self.vessel.outputs == "eta")
+
+    @property
     def roles(self) -> tuple[str, ...]:
         """The participant processes this scenario needs."""
         roles = ["controller"]
@@ -252,7 +290,9 @@ def _type_name(hint: Any) -> str:
             return f"a list of {_type_name(args[0]).removeprefix('a ').removeprefix('an ')}s"
         return f"a list of {len(args)} numbers" if all(a is float for a in args) else f"a list of {len(args)}"
     if origin is dict:
-        return "a table of strings"
+        return "a table of strings" if args and args[1] is str else "a table"
+    if hint is PortConfig:
+        return "a variable name or a table {variable, factor, offset}"
     if is_dataclass(hint):
         return "a table"
     return str(hint)
@@ -294,6 +334,8 @@ def _convert(src: str, key: str, hint: Any, value: Any) -> Any:
         if not isinstance(value, dict):
             raise bad
         return {str(k): _convert(src, f"{key}.{k}", args[1], v) for k, v in value.items()}
+    if hint is PortConfig and isinstance(value, str):
+        return PortConfig(variable=value)
     if is_dataclass(hint):
         return _build(src, key, hint, value)
     raise ScenarioError(f"{src}: {key}: unsupported type {hint!r}")  # pragma: no cover
@@ -376,6 +418,22 @@ def _hull_at(vertices, pose: Pose):
 def _validate(sc: Scenario) -> Scenario:
     src = sc.source or "<scenario>"
     _choice(src, "vessel.model", sc.vessel.model, VESSEL_MODELS)
+    _choice(src, "vessel.inputs", sc.vessel.inputs, PLANT_INPUTS)
+    _choice(src, "vessel.outputs", sc.vessel.outputs, PLANT_OUTPUTS)
+    _choice(src, "vessel.fmi_version", sc.vessel.fmi_version, FMI_VERSIONS)
+    _choice(src, "control.observer", sc.control.observer, OBSERVERS)
+    if sc.vessel.outputs == "eta" and sc.control.observer == "none":
+        raise ScenarioError(f"{src}: vessel.outputs = 'eta' gives the controller no velocity; control.observer "
+                            "must be 'auto' or 'passive'")
+    if sc.control.observer_bandwidth is not None and sc.control.observer_bandwidth <= 0:
+        raise ScenarioError(f"{src}: control.observer_bandwidth must be positive (rad/s)")
+    if sc.vessel.start_tolerance_m <= 0 or sc.vessel.start_tolerance_deg <= 0:
+        raise ScenarioError(f"{src}: vessel.start_tolerance_m and start_tolerance_deg must be positive")
+    for role, port in sc.vessel.ports.items():
+        if not port.variable:
+            raise ScenarioError(f"{src}: vessel.ports.{role}: the variable name is empty")
+        if port.factor is not None and port.factor == 0:
+            raise ScenarioError(f"{src}: vessel.ports.{role}.factor must not be 0 (SI = factor * value + offset)")
     _choice(src, "planner.method", sc.planner.method, METHODS)
     _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
     _choice(src, "control.mode", sc.control.mode, CONTROL_MODES)
@@ -531,7 +589,7 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
         if isinstance(v, tuple):
             return [plain(x) for x in v]
         if isinstance(v, dict):
-            return {k: plain(x) for k, x in v.items()}
+            return {k: plain(x) for k, x in v.items() if x is not None}
         return v
 
     d = {k: plain(v) for k, v in asdict(sc).items() if v is not None}

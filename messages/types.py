@@ -59,15 +59,20 @@ def _arr(*shape):
 
 @dataclass(frozen=True)
 class VesselState:
-    """The plant's state after step ``step - 1``, i.e. at t = step * h."""
+    """The plant's state after step ``step - 1``, i.e. at t = step * h.
+
+    On ``state`` (orchestrator) it is what the plant measures; on ``estimate`` (controller) it is the
+    observer's estimate, with the same step and time."""
 
     TYPE = "state"
     step: int
     t: float
     eta: tuple[float, float, float]
-    nu: tuple[float, float, float]
+    nu: tuple[float, float, float] | None
+    """None when the plant outputs the pose only (vessel.outputs = "eta"): see ``estimate``."""
     extras: dict[str, float] = field(default_factory=dict)
-    """Further plant outputs by role (e.g. actual azimuth angles alpha1_actual, rad)."""
+    """Further plant outputs: feedback roles (e.g. actual azimuth angles alpha1_actual, rad) and outputs no
+    role maps (by FMU variable name, in the FMU's units)."""
 
 
 @dataclass(frozen=True)

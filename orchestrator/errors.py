@@ -1,19 +1,16 @@
 """Exceptions of the orchestrator."""
 from __future__ import annotations
 
-__all__ = ["CoSimError", "PlantError", "ParticipantError", "ParticipantLost", "ParticipantStalled", "StartupError"]
+from plant.errors import PlantConfigError, PlantError
+
+__all__ = ["CoSimError", "PlantError", "PlantConfigError", "ParticipantError", "ParticipantLost",
+           "ParticipantStalled", "StartupError"]
 
 
 class CoSimError(RuntimeError):
     """The co-simulation cannot go on."""
 
     exit_reason = "cosim_error"
-
-
-class PlantError(CoSimError):
-    """An FMI call failed or the plant produced a non-finite output."""
-
-    exit_reason = "plant_error"
 
 
 class ParticipantError(CoSimError):

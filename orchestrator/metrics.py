@@ -13,12 +13,20 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-__all__ = ["hull_vertices", "clearance", "DockMonitor", "wrap_angle", "percentiles"]
+__all__ = ["hull_vertices", "clearance", "DockMonitor", "wrap_angle", "percentiles", "body_velocity"]
 
 
 def wrap_angle(a):
     """Wrap to (-pi, pi]."""
     return -((-np.asarray(a) + np.pi) % (2 * np.pi) - np.pi)
+
+
+def body_velocity(eta0, eta1, h: float) -> tuple[float, float, float]:
+    """The body velocity [u, v, r] over one step from pose ``eta0`` to ``eta1`` (backward difference, rotated
+    with the heading at ``eta1``): the referee's velocity for a plant that outputs the pose only."""
+    dx, dy = (eta1[0] - eta0[0]) / h, (eta1[1] - eta0[1]) / h
+    c, s = math.cos(eta1[2]), math.sin(eta1[2])
+    return (c * dx + s * dy, -s * dx + c * dy, (eta1[2] - eta0[2]) / h)
 
 
 def hull_vertices(eta: np.ndarray, hull: np.ndarray) -> np.ndarray:

@@ -44,9 +44,11 @@ from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_ov
 from messages.types import Event, Plan, RunInfo, ThrusterCommand, VesselState
 from messages.world import obstacle_polygon_at
 
-from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantError
-from .metrics import DockMonitor, clearance, hull_vertices, percentiles
-from .plant import FmuPlant, PlantPorts
+from plant.errors import PlantConfigError, PlantError
+from plant.fmu import FmuPlant, PlantOutputs
+
+from .errors import CoSimError, ParticipantLost, ParticipantStalled
+from .metrics import DockMonitor, body_velocity, clearance, hull_vertices, percentiles
 from .supervisor import Supervisor
 
 __all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_INPUT", "EXIT_FAILURE",
@@ -57,12 +59,16 @@ RESEND_S = 1.0
 """Wall seconds between re-sends of an unanswered state (participants answer duplicates idempotently)."""
 
 FMU_NAMES = {"milliampere": "MilliAmpere", "northern_clipper": "NorthernClipper"}
+FMU_FOLDERS = {"2.0": "", "3.0": "fmi3"}
+"""Berth's own FMUs by FMI version, under BERTH_FMU_DIR (default build/fmus)."""
+START_SPEED_TOLERANCE = 0.05
+"""How far (m/s, rad/s) the plant's first velocity may be from start.velocity."""
 _log = logging.getLogger("berth.orchestrator")
 
 
-def default_fmu_path(model: str) -> Path:
+def default_fmu_path(model: str, fmi_version: str = "2.0") -> Path:
     base = Path(os.environ.get("BERTH_FMU_DIR", "build/fmus"))
-    return base / f"{FMU_NAMES[model]}.fmu"
+    return base / FMU_FOLDERS[fmi_version] / f"{FMU_NAMES[model]}.fmu"
 
 
 @dataclass(frozen=True)
@@ -173,6 +179,10 @@ class _Run:
         self.supervisor: Supervisor | None = None
         self.collector = _Collector(self.parts)
         self.plan_stats: list[dict] = []
+        self.estimates: dict[int, tuple[float, float, float]] = {}
+        """Step -> the controller's velocity estimate (pose-only plants)."""
+        self.nu_source = "plant"
+        self._prev_eta: tuple | None = None
         self.planner_summary: dict = {}
         self.started_wall = time.monotonic()
         self.sim_wall = 0.0
@@ -200,10 +210,28 @@ class _Run:
 
     # -- setup ------------------------------------------------------------------------------------
     def setup_plant(self) -> None:
+        """Load the plant, resolve its interface against the scenario, initialise it at the start and check
+        that it starts there; every problem is a PlantConfigError naming the scenario file (exit 2)."""
         sc = self.sc
-        path = Path(self.opts.fmu or sc.vessel.fmu or default_fmu_path(sc.vessel.model))
-        ports = PlantPorts(inputs=self.params.commands)
-        self.plant = FmuPlant(path, ports, sc.vessel.ports, unzip_dir=self.out / "fmu")
+        src = sc.source or "<scenario>"
+        path = Path(self.opts.fmu or sc.vessel.fmu or default_fmu_path(sc.vessel.model, sc.vessel.fmi_version))
+        try:
+            self.plant = FmuPlant(path, self.params.commands, inputs=sc.vessel.inputs, outputs=sc.vessel.outputs,
+                                  ports=sc.vessel.ports, unzip_dir=self.out / "fmu", key=f"{src}: vessel.ports")
+        except PlantConfigError as exc:
+            raise PlantConfigError(str(exc) if str(exc).startswith(src) else f"{src}: {exc}") from None
+        itf = self.plant.interface
+        where = f"the plant {path.name} (model {itf.model_name!r})"
+        if sc.environment.current_speed > 0:
+            missing = [r for r in ("current_speed", "current_direction") if r not in itf.ports]
+            if missing:
+                raise PlantConfigError(
+                    f"{src}: environment.current_speed = {sc.environment.current_speed} m/s, but {where} has no "
+                    f"parameter for role(s) {', '.join(missing)}; map them in [vessel.ports] or set no current")
+        if any(sc.start.velocity) and not all(r in itf.ports for r in ("u0", "v0", "r0")):
+            raise PlantConfigError(f"{src}: start.velocity = {list(sc.start.velocity)}, but {where} has no "
+                                   "initial-velocity parameters (roles u0, v0, r0): it starts at rest; set "
+                                   "start.velocity = [0, 0, 0] or map them in [vessel.ports]")
         x, y, psi = sc.start.pose
         u, v, r = sc.start.velocity
         self.plant.setup({
@@ -212,6 +240,35 @@ class _Run:
             "current_direction": math.radians(sc.environment.current_direction_deg),
             "h_int": sc.run.fmu_internal_step_s,
         })
+        self._check_start(self.plant.outputs(), where, src)
+        if sc.vessel.outputs == "eta" and not itf.has_velocity:
+            self.nu_source = "finite_difference"
+        _log.info("plant %s: %s", path, json.dumps(itf.describe()))
+
+    def _check_start(self, out: PlantOutputs, where: str, src: str) -> None:
+        """The plant's first outputs must be the scenario's start (catches FMUs without initial-state
+        parameters that start elsewhere, and initial-state parameters in the wrong unit)."""
+        sc = self.sc
+        itf = self.plant.interface
+        x, y, psi = sc.start.pose
+        d_pos = math.hypot(out.eta[0] - x, out.eta[1] - y)
+        d_psi = abs(math.degrees((out.eta[2] - psi + math.pi) % (2 * math.pi) - math.pi))
+        if d_pos > sc.vessel.start_tolerance_m or d_psi > sc.vessel.start_tolerance_deg:
+            how = ("it has no initial-pose parameters (roles x0, y0, psi0): set start.pose to where the FMU "
+                   "starts, or map its initial-state parameters in [vessel.ports]") if not itf.has_initial_pose else \
+                  ("check the initial-state ports and their units: "
+                   + ", ".join(f"{r} -> {itf.ports[r].variable} ({itf.ports[r].conversion.describe()})"
+                               for r in ("x0", "y0", "psi0")))
+            raise PlantConfigError(
+                f"{src}: {where} starts at pose [{out.eta[0]:.3f}, {out.eta[1]:.3f}, {out.eta[2]:.5f}] but start.pose "
+                f"is [{x:g}, {y:g}, {psi:g}] (off by {d_pos:.3f} m and {d_psi:.2f} deg; tolerance "
+                f"vessel.start_tolerance_m = {sc.vessel.start_tolerance_m:g}, start_tolerance_deg = "
+                f"{sc.vessel.start_tolerance_deg:g}); {how}")
+        if out.nu is not None:
+            dv = max(abs(a - b) for a, b in zip(out.nu, sc.start.velocity))
+            if dv > START_SPEED_TOLERANCE:
+                raise PlantConfigError(f"{src}: {where} starts with velocity {list(out.nu)} but start.velocity is "
+                                       f"{list(sc.start.velocity)}; check the ports u0, v0, r0 and their units")
 
     def setup_bus(self) -> str:
         listen = self.opts.listen or free_tcp_endpoint()
@@ -223,6 +280,8 @@ class _Run:
         self.bus.subscribe(self.bus.keys.command, ThrusterCommand, lambda m: self.inbox.put(("command", m)))
         self.bus.subscribe(self.bus.keys.event, Event, self._on_event)
         self.bus.subscribe(self.bus.keys.plan, Plan, self._on_plan)
+        if self.sc.estimates_velocity:
+            self.bus.subscribe(self.bus.keys.estimate, VesselState, self._on_estimate)
         self.bus.subscribe_raw(self.bus.keys.rrd("*"), self.collector.on_segment)
         self.bus.declare_alive("orchestrator")
         return listen
@@ -233,6 +292,10 @@ class _Run:
                 self.planner_summary = dict(ev.data["planner_summary"])
                 return
             self.inbox.put(("event", ev))
+
+    def _on_estimate(self, est: VesselState) -> None:
+        if est.nu is not None:
+            self.estimates[est.step] = est.nu
 
     def _on_plan(self, plan: Plan) -> None:
         self.plan_stats.append({"step": plan.step, "plan_id": plan.plan_id, "status": plan.status, **plan.stats})
@@ -250,12 +313,20 @@ class _Run:
         rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[[60, 180, 60]]), static=True)
 
     # -- per step ---------------------------------------------------------------------------------
-    def read_state(self) -> VesselState:
-        (x, y, psi, u, v, r), extras = self.plant.outputs()
-        return VesselState(step=self.k, t=self.k * self.h, eta=(x, y, psi), nu=(u, v, r), extras=extras)
+    def read_state(self) -> tuple[VesselState, tuple[float, float, float]]:
+        """State k as the participants get it, and the plant's true velocity for the record and the referee
+        (for a pose-only plant that does not expose one: backward differences of its pose)."""
+        out = self.plant.outputs()
+        extras = {**out.extras, **out.feedback} if out.feedback else out.extras
+        measured = out.nu if self.sc.vessel.outputs == "eta_nu" else None
+        truth = out.nu
+        if truth is None:
+            truth = tuple(self.sc.start.velocity) if self._prev_eta is None else body_velocity(self._prev_eta, out.eta, self.h)
+        self._prev_eta = out.eta
+        return VesselState(step=self.k, t=self.k * self.h, eta=out.eta, nu=measured, extras=extras), truth
 
-    def record_state(self, st: VesselState) -> None:
-        self.series.add(st.t, st.eta, st.nu)
+    def record_state(self, st: VesselState, nu) -> None:
+        self.series.add(st.t, st.eta, nu)
         if st.t - self.series.t[self.series.sent] >= self.recorder.flush_every_s:
             self.flush_series()
 
@@ -280,6 +351,12 @@ class _Run:
         dpsi = np.degrees(np.abs((eta[:, 2] - self.sc.dock.pose[2] + np.pi) % (2 * np.pi) - np.pi))
         self.recorder.send_columns(f"{ENTITY.error}/position_m", tc, rr.Scalars.columns(scalars=np.hypot(dx, dy)))
         self.recorder.send_columns(f"{ENTITY.error}/heading_deg", tc, rr.Scalars.columns(scalars=dpsi))
+        est = [(k, self.estimates[k]) for k in range(lo, hi) if k in self.estimates]
+        if est:
+            te = self.recorder.time_column(np.array([k * self.h for k, _ in est]))
+            err = np.array([e for _, e in est]) - nu[[k - lo for k, _ in est]]
+            for j, name in enumerate(("u", "v", "r")):
+                self.recorder.send_columns(f"{ENTITY.nu_error}/{name}", [te], rr.Scalars.columns(scalars=err[:, j]))
         for i, ob in enumerate(self.sc.obstacles):
             if ob.kind == "moving":  # ground truth, at every step
                 strips = [_closed(obstacle_polygon_at(ob, ti)) for ti in t]
@@ -338,10 +415,11 @@ class _Run:
                 latest = cmd
 
     def command_vector(self, cmd: ThrusterCommand) -> list[float]:
-        missing = [n for n in self.params.commands if n not in cmd.values]
+        names = self.plant.interface.commands
+        missing = [n for n in names if n not in cmd.values]
         if missing:
             raise CoSimError(f"command for step {cmd.step} lacks {', '.join(missing)}")
-        return [float(cmd.values[n]) for n in self.params.commands]
+        return [float(cmd.values[n]) for n in names]
 
     # -- the loop ---------------------------------------------------------------------------------
     def loop(self) -> None:
@@ -350,7 +428,7 @@ class _Run:
         monitor = DockMonitor(sc.dock.pose, sc.dock.position_tolerance_m, math.radians(sc.dock.heading_tolerance_deg),
                               sc.dock.speed_tolerance, sc.dock.hold_s,
                               rest_arm_m=float(np.max(np.abs(self.params.hull[:, 0]))))
-        zero = [0.0] * len(self.params.commands)
+        zero = [0.0] * len(self.plant.interface.commands)
         u = zero
         latest: ThrusterCommand | None = None
         last_cmd_wall = time.monotonic()
@@ -358,10 +436,10 @@ class _Run:
         max_steps = self.sc.max_steps if self.opts.max_time_s is None else int(self.opts.max_time_s / h + 1e-9)
         while True:
             t_step0 = time.perf_counter()
-            st = self.read_state()
+            st, nu_true = self.read_state()
             t_fmu = time.perf_counter() - t_step0
-            self.record_state(st)
-            if monitor.update(st.t, st.eta, st.nu):
+            self.record_state(st, nu_true)
+            if monitor.update(st.t, st.eta, nu_true):
                 self.reached_at = monitor.since
                 self.exit_reason = "reached" if sc.planner.method == "none" else "docked"
                 self.event(self.exit_reason, f"within {sc.dock.position_tolerance_m} m and "
@@ -453,6 +531,19 @@ class _Run:
             **self.planner_summary,
         }
 
+    def observer_block(self) -> dict | None:
+        """The observer's velocity error against the plant's velocity (pose-only plants)."""
+        if not self.sc.estimates_velocity:
+            return None
+        n = len(self.series.nu)
+        pairs = [(k, e) for k, e in sorted(self.estimates.items()) if k < n]
+        out: dict = {"estimates": len(pairs), "truth": self.nu_source}
+        if pairs:
+            err = np.array([e for _, e in pairs]) - np.array([self.series.nu[k] for k, _ in pairs])
+            out["nu_rms"] = {n_: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, n_ in enumerate(("u", "v", "r"))}
+            out["nu_max_abs"] = {n_: float(np.max(np.abs(err[:, j]))) for j, n_ in enumerate(("u", "v", "r"))}
+        return out
+
     def summary(self, wall_total: float) -> dict:
         sc = self.sc
         s = self.series
@@ -486,6 +577,9 @@ class _Run:
             "run_id": self.run_id,
             "vessel": sc.vessel.model,
             "fmu": str(self.plant.path) if self.plant else None,
+            "plant": {"path": str(self.plant.path), **self.plant.interface.describe(),
+                      "velocity_source": self.nu_source} if self.plant else None,
+            "observer": self.observer_block(),
             "method": None if sc.planner.method == "none" else sc.planner.method,
             "control": sc.control.mode,
             "pace": self.pace if self.pace == "lockstep" else f"realtime:{self.factor:g}",
@@ -561,7 +655,7 @@ def main(opts: RunOptions) -> int:
         _log.info("run %s: scenario %s, pace %s, out %s", run_id, sc.source, run.pace, out_dir)
         try:
             run.setup_plant()
-        except PlantError as exc:
+        except PlantConfigError as exc:
             run.exit_reason, run.failure = "bad_fmu", str(exc)
             _log.error("%s", exc)
             print(f"berth run: {exc}", flush=True)
@@ -575,7 +669,7 @@ def main(opts: RunOptions) -> int:
         run.event("run_started", f"pace {run.pace}", participants=list(sc.roles))
         run.loop()
         code = EXIT_REACHED if run.exit_reason in ("reached", "docked") else EXIT_NOT_REACHED
-    except CoSimError as exc:
+    except (CoSimError, PlantError) as exc:
         run.exit_reason = exc.exit_reason
         run.failure = str(exc)
         kind = {"participant_lost": "participant_lost", "participant_stalled": "participant_stalled",
@@ -584,7 +678,7 @@ def main(opts: RunOptions) -> int:
         run.event(kind, str(exc), **extra)
         if run.plant is not None and run.plant.fmu is not None:
             try:
-                run.plant.set_inputs([0.0] * len(run.params.commands))
+                run.plant.set_inputs([0.0] * len(run.plant.interface.commands))
             except PlantError:
                 pass
         _log.error("run failed: %s", exc)
@@ -646,7 +740,8 @@ def _finish(run: _Run, wall_start: float) -> None:
     if run.bus is not None:
         run.bus.close()
     try:
-        write_trajectory(run.out / "trajectory.csv", run.series, run.params.commands)
+        write_trajectory(run.out / "trajectory.csv", run.series,
+                         run.plant.interface.commands if run.plant else run.params.commands)
     except Exception:
         _log.exception("could not write the trajectory")
     (run.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

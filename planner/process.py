@@ -2,6 +2,7 @@
 
 At every planning instant (every ``planner.period_s`` of sim time) it plans from vessel state k with the
 scenario's method and publishes ``plan`` k, carrying the state it was planned from and the solve statistics.
+With a pose-only plant (an observer runs in the controller) state k is the controller's ``estimate`` k.
 In lockstep the controller waits for plan k before it computes command k, so a run stays deterministic
 whatever the solve takes; in realtime the plan applies when it arrives.
 
@@ -161,7 +162,9 @@ class PlannerLoop:
 
 def run_participant(p: Participant) -> int:
     loop = PlannerLoop(p)
-    states: queue.Queue = p.bus.subscribe_queue(p.bus.keys.state, VesselState)
+    # a pose-only plant: plan from the controller's estimate (same steps, nu from its observer)
+    source = p.bus.keys.estimate if p.scenario.estimates_velocity else p.bus.keys.state
+    states: queue.Queue = p.bus.subscribe_queue(source, VesselState)
     sightings: queue.Queue = p.bus.subscribe_queue(p.bus.keys.obstacles, Obstacles)
     p.ready()
     _log.info("planner ready: run %s, method %s, every %d steps", p.run_info.run, loop.method.name, loop.every)

@@ -1,0 +1,357 @@
+"""One co-simulation FMU of FMI 1.0, 2.0 or 3.0 as the plant, stepped through fmpy's low-level API.
+
+``FmuPlant`` is the plant's one surface: ``setup(parameters)``, ``set_inputs(values)``, ``do_step(t, h)``,
+``outputs()``, ``close()``, all in SI and by role (``plant.interface``); unit conversions happen here and
+nowhere else. The FMI version's own call sequence sits behind a small backend per version:
+
+| FMI | instantiate | parameters | initialization | values |
+|---|---|---|---|---|
+| 1.0 | ``fmiInstantiateSlave`` | after instantiation | ``fmiInitializeSlave`` | ``fmiSet/GetReal`` |
+| 2.0 | ``fmi2Instantiate`` | in initialization mode | ``setupExperiment``, enter/exit initialization | ``fmi2Set/GetReal`` |
+| 3.0 | ``fmi3InstantiateCoSimulation`` | in initialization mode | enter/exit initialization | ``fmi3Set/GetFloat64`` |
+
+Every FMI call goes through ``FmuPlant._call``, which turns a failing status into a ``PlantError`` naming
+the FMU, the function, the sim time, the status and the FMU's own last log messages. A model-exchange-only
+FMU is refused with a ``PlantConfigError`` saying what it offers.
+"""
+from __future__ import annotations
+
+import collections
+import logging
+import math
+import shutil
+import tempfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+
+from .errors import PlantConfigError, PlantError
+from .interface import POSE_ROLES, VELOCITY_ROLES, PlantInterface, resolve_interface
+
+__all__ = ["FmuPlant", "PlantOutputs", "read_fmu"]
+
+_log = logging.getLogger("berth.plant")
+_fmu_log = logging.getLogger("berth.plant.fmu")
+_STATUS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+
+
+def read_fmu(path: Path):
+    """The model description of the FMU at ``path``; PlantConfigError if it cannot be read or stepped."""
+    if not path.is_file():
+        raise PlantConfigError(f"{path}: no such FMU; build the project's FMUs with `berth build-fmus`")
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:
+        raise PlantConfigError(f"{path}: cannot read modelDescription.xml: {exc}") from None
+    if md.fmiVersion not in ("1.0", "2.0", "3.0"):
+        raise PlantConfigError(f"{path}: FMI version {md.fmiVersion!r}; Berth steps FMI 1.0, 2.0 and 3.0")
+    if md.coSimulation is None:
+        offers = [k for k, v in (("model exchange", md.modelExchange),
+                                 ("scheduled execution", getattr(md, "scheduledExecution", None))) if v is not None]
+        raise PlantConfigError(
+            f"{path}: FMI {md.fmiVersion} FMU {md.modelName!r} offers {' and '.join(offers) or 'no interface'} but "
+            "not co-simulation; Berth steps co-simulation FMUs. Export the model as a co-simulation FMU (most tools "
+            "have the option, e.g. with a fixed-step solver inside), or wrap it, e.g. with "
+            "fmu-manipulation-toolbox or OMSimulator")
+    return md
+
+
+@dataclass(frozen=True)
+class PlantOutputs:
+    """One sample of the plant's outputs, in SI."""
+
+    eta: tuple[float, float, float]
+    nu: tuple[float, float, float] | None
+    """The plant's body velocity, if it exposes one (for an ``eta`` plant: the truth, not for control)."""
+    feedback: dict[str, float]
+    """Feedback roles (e.g. ``alpha1_actual``, rad)."""
+    extras: dict[str, float]
+    """Real outputs no role maps, by variable name (FMU units)."""
+
+
+class _Logger:
+    """Collects the FMU's log messages: into Python logging and the last few for error messages."""
+
+    def __init__(self, name: str):
+        self.name = name
+        self.recent: collections.deque[str] = collections.deque(maxlen=8)
+
+    def __call__(self, status: int, category: bytes | None, message: bytes | None) -> None:
+        text = (message or b"").decode("utf-8", "replace").strip()
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        self.recent.append(f"[{label}] {text}")
+        (_fmu_log.warning if status >= 1 else _fmu_log.debug)("%s: [%s] %s", self.name, label, text)
+
+    def tail(self) -> str:
+        return ("; the FMU logged: " + " | ".join(self.recent)) if self.recent else ""
+
+
+class _Backend:
+    """The version-specific call sequence of one FMU instance."""
+
+    def __init__(self, md, unzip: Path, instance_name: str, log: _Logger):
+        self.md, self.unzip, self.log = md, unzip, log
+        self.instance_name = instance_name
+
+    def instantiate(self) -> None: ...
+    def start(self, start_time: float, parameters: list[tuple[int, float]]) -> None: ...
+    def set(self, vrs: list[int], values: list[float]) -> None: ...
+    def get(self, vrs: list[int]) -> list[float]: ...
+    def step(self, t: float, h: float) -> None: ...
+    def finish(self) -> None: ...
+
+
+class _Fmi1(_Backend):
+    def instantiate(self) -> None:
+        from ctypes import byref
+
+        from fmpy.fmi1 import (FMU1Slave, fmi1CallbackAllocateMemoryTYPE, fmi1CallbackFreeMemoryTYPE,
+                               fmi1CallbackFunctions, fmi1CallbackLoggerTYPE)
+        from fmpy import calloc, free
+
+        self.fmu = FMU1Slave(guid=self.md.guid, unzipDirectory=str(self.unzip),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.instance_name)
+        cb = fmi1CallbackFunctions()
+        cb.logger = fmi1CallbackLoggerTYPE(lambda c, inst, status, cat, msg: self.log(status, cat, msg))
+        cb.allocateMemory = fmi1CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi1CallbackFreeMemoryTYPE(free)
+        cb.stepFinished = None
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))  # formats the FMU's printf-style messages
+        except Exception:  # pragma: no cover - fmpy without its logging helper
+            pass
+        self._callbacks = cb
+        self.fmu.instantiate(functions=cb)
+        if not self.fmu.component:
+            raise FMICallException(function="fmiInstantiateSlave", status=3)
+
+    def start(self, start_time, parameters):
+        if parameters:
+            self.fmu.setReal([vr for vr, _ in parameters], [v for _, v in parameters])
+        self.fmu.initialize(tStart=start_time)
+
+    def set(self, vrs, values):
+        self.fmu.setReal(vrs, values)
+
+    def get(self, vrs):
+        return self.fmu.getReal(vrs)
+
+    def step(self, t, h):
+        self.fmu.doStep(t, h)
+
+    def finish(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+class _Fmi2(_Backend):
+    def instantiate(self) -> None:
+        from ctypes import byref
+
+        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy import calloc, free
+
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self.unzip),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.instance_name)
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: self.log(status, cat, msg))
+        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(byref(cb))
+        except Exception:  # pragma: no cover
+            pass
+        self._callbacks = cb
+        self.fmu.instantiate(callbacks=cb)
+
+    def start(self, start_time, parameters):
+        self.fmu.setupExperiment(None, start_time)
+        self.fmu.enterInitializationMode()
+        if parameters:
+            self.fmu.setReal([vr for vr, _ in parameters], [v for _, v in parameters])
+        self.fmu.exitInitializationMode()
+
+    def set(self, vrs, values):
+        self.fmu.setReal(vrs, values)
+
+    def get(self, vrs):
+        return self.fmu.getReal(vrs)
+
+    def step(self, t, h):
+        self.fmu.doStep(t, h)
+
+    def finish(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+class _Fmi3(_Backend):
+    def instantiate(self) -> None:
+        from fmpy.fmi3 import FMU3Slave
+
+        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=str(self.unzip),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.instance_name)
+        self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.log(status, cat, msg))
+
+    def start(self, start_time, parameters):
+        self.fmu.enterInitializationMode(startTime=start_time)
+        if parameters:
+            self.fmu.setFloat64([vr for vr, _ in parameters], [v for _, v in parameters])
+        self.fmu.exitInitializationMode()
+
+    def set(self, vrs, values):
+        self.fmu.setFloat64(vrs, values)
+
+    def get(self, vrs):
+        return self.fmu.getFloat64(vrs)
+
+    def step(self, t, h):
+        _, terminate, _, _ = self.fmu.doStep(t, h)
+        if terminate:
+            raise PlantError(f"the FMU asked to terminate the simulation at t = {t + h:.3f} s")
+
+    def finish(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+_BACKENDS = {"1.0": _Fmi1, "2.0": _Fmi2, "3.0": _Fmi3}
+
+
+class FmuPlant:
+    """One FMU instance as the plant of a run.
+
+    Args:
+        path: the ``.fmu`` file.
+        vessel_commands: the vessel's thruster command names (the ``thrusters`` profile's input roles).
+        inputs, outputs: the interface profile (``plant.interface``).
+        ports: the scenario's port map, role -> variable name or {variable, factor, offset}.
+        unzip_dir: where to unpack the FMU (default: a private temporary folder, removed by ``close``).
+    """
+
+    def __init__(self, path: str | Path, vessel_commands: Sequence[str], *, inputs: str = "thrusters",
+                 outputs: str = "eta_nu", ports: Mapping[str, object] | None = None,
+                 unzip_dir: str | Path | None = None, instance_name: str = "plant", key: str = "vessel.ports"):
+        self.path = Path(path)
+        self.md = read_fmu(self.path)
+        self.name = self.md.modelName
+        self.interface: PlantInterface = resolve_interface(
+            self.md, vessel_commands=vessel_commands, inputs=inputs, outputs=outputs, ports=ports,
+            where=f"FMU {self.path.name} (model {self.name!r}, FMI {self.md.fmiVersion})", key=key)
+        itf = self.interface
+        p = itf.ports
+        self._in = [p[r] for r in itf.commands]
+        self._in_vrs = [q.value_reference for q in self._in]
+        self._in_conv = None if all(q.conversion.identity for q in self._in) else [q.conversion for q in self._in]
+        out_roles = list(POSE_ROLES) + ([*VELOCITY_ROLES] if itf.has_velocity else [])
+        self._fb_roles = list(itf.feedback_roles())
+        self._out_roles = out_roles + self._fb_roles
+        self._out = [p[r] for r in self._out_roles]
+        self._extra_names = list(itf.extra_outputs)
+        self._all_vrs = [q.value_reference for q in self._out] + list(itf.extra_outputs.values())
+        self._out_conv = [q.conversion for q in self._out]
+        self._out_identity = all(c.identity for c in self._out_conv)
+        self._unzip = Path(unzip_dir).resolve() if unzip_dir else None  # fmpy needs an absolute path (file URI)
+        self._own_unzip = False
+        self._log = _Logger(self.name)
+        self._backend: _Backend | None = None
+        self._instantiated = False
+        self.t = 0.0
+        for w in itf.warnings:
+            _log.warning("%s", w)
+
+    # -- the one checked call ---------------------------------------------------------------------
+    def _call(self, fn_name: str, *args):
+        try:
+            return getattr(self._backend, fn_name)(*args)
+        except PlantError as exc:
+            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {exc}{self._log.tail()}") from None
+        except FMICallException as exc:
+            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} failed at t = {self.t:.3f} s: "
+                             f"{exc}{self._log.tail()}") from None
+        except (OSError, ValueError, TypeError, AttributeError) as exc:
+            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} failed at t = {self.t:.3f} s: "
+                             f"{type(exc).__name__}: {exc}{self._log.tail()}") from None
+
+    @property
+    def fmu(self):
+        """The fmpy instance (None before ``setup`` and after ``close``)."""
+        return getattr(self._backend, "fmu", None) if self._instantiated else None
+
+    def setup(self, parameters: Mapping[str, float], start_time: float = 0.0) -> None:
+        """Extract, instantiate and initialise the FMU with ``parameters`` (by role, SI); roles the plant
+        does not have are skipped (the caller checks what it needs through ``interface``)."""
+        if self._unzip is None:
+            self._unzip = Path(tempfile.mkdtemp(prefix="berth-fmu-"))
+            self._own_unzip = True
+        try:
+            extract(str(self.path), unzipdir=str(self._unzip))
+        except Exception as exc:
+            raise PlantConfigError(f"{self.path}: cannot unpack the FMU: {exc}") from None
+        self._backend = _BACKENDS[self.md.fmiVersion](self.md, self._unzip, "plant", self._log)
+        self.t = start_time
+        try:
+            self._backend.instantiate()
+        except Exception as exc:
+            raise PlantConfigError(f"FMU {self.name!r} ({self.path.name}): cannot load or instantiate it: "
+                                   f"{type(exc).__name__}: {exc}{self._log.tail()}") from None
+        self._instantiated = True
+        items = []
+        for role, value in parameters.items():
+            port = self.interface.ports.get(role)
+            if port is not None:
+                items.append((port.value_reference, port.conversion.from_si(float(value))))
+        try:
+            self._call("start", start_time, items)
+        except PlantError as exc:
+            raise PlantConfigError(f"{exc} (while initializing)") from None
+
+    def set_inputs(self, values: Sequence[float]) -> None:
+        """Set the command inputs (SI), in ``interface.commands`` order."""
+        if self._in_conv is None:
+            self._call("set", self._in_vrs, list(values))
+        else:
+            self._call("set", self._in_vrs, [c.from_si(float(v)) for c, v in zip(self._in_conv, values)])
+
+    def do_step(self, t: float, h: float) -> None:
+        self.t = t
+        self._call("step", t, h)
+        self.t = t + h
+
+    def outputs(self) -> PlantOutputs:
+        """The outputs at the present time, in SI; a non-finite value is a PlantError."""
+        vals = self._call("get", self._all_vrs)
+        n = len(self._out)
+        for i, v in enumerate(vals):
+            if not math.isfinite(v):
+                role = self._out_roles[i] if i < n else self._extra_names[i - n]
+                raise PlantError(f"FMU {self.name!r}: output {role!r} is {v} at t = {self.t:.3f} s{self._log.tail()}")
+        si = vals[:n] if self._out_identity else [c.to_si(v) for c, v in zip(self._out_conv, vals[:n])]
+        eta = (si[0], si[1], si[2])
+        k = 3
+        nu = None
+        if len(self._out_roles) > 3 and self._out_roles[3] == "u":
+            nu = (si[3], si[4], si[5])
+            k = 6
+        feedback = dict(zip(self._fb_roles, si[k:n]))
+        return PlantOutputs(eta, nu, feedback, dict(zip(self._extra_names, vals[n:])))
+
+    def close(self) -> None:
+        if self._backend is not None and self._instantiated:  # freeing an instance that never was crashes
+            try:
+                self._backend.finish()
+            except Exception:
+                pass
+        self._backend = None
+        self._instantiated = False
+        if self._own_unzip and self._unzip is not None:
+            shutil.rmtree(self._unzip, ignore_errors=True)
+            self._unzip = None
