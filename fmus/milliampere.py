@@ -178,7 +178,7 @@ class MilliAmpereModel:
         current_direction: NED direction beta_c the current flows towards (rad, 0 = north, pi/2 = east).
     """
 
-    __slots__ = ("p", "current_speed", "current_direction", "_rhs", "_tau_args")
+    __slots__ = ("p", "current_speed", "current_direction", "_rhs", "_rhs_ned", "_tau_args")
 
     def __init__(self, p: MilliAmpereParams, current_speed: float = 0.0, current_direction: float = 0.0):
         current_speed, current_direction = check_current(current_speed, current_direction)
@@ -188,6 +188,7 @@ class MilliAmpereModel:
         self._tau_args = (float(p.f_max), float(p.thruster_x[0]), float(p.thruster_x[1]))
         self._rhs = _make_rhs(p, current_speed * math.cos(current_direction),
                               current_speed * math.sin(current_direction))
+        self._rhs_ned = _ned_force(self._rhs)
 
     def derivative(self, state: Sequence[float], cmd: Sequence[float]) -> np.ndarray:
         """d/dt [x, y, psi, u, v, r] for the command ``cmd = [fx1, fy1, fx2, fy2]`` (N)."""
@@ -201,24 +202,63 @@ class MilliAmpereModel:
         exactly ``t_span``. Returns the new state ``[x, y, psi, u, v, r]``.
         """
         n, h_last = substeps(t_span, h_int)
-        x, y, psi, u, v, r = finite_floats(state, 6, "state")
-        X, Y, N = _saturated_tau(*self._tau_args, finite_floats(cmd, 4, "cmd"))
-        rhs = self._rhs
-        for i in range(n):
-            h = h_int if i < n - 1 else h_last
-            h2 = 0.5 * h
-            k1 = rhs(psi, u, v, r, X, Y, N)
-            k2 = rhs(psi + h2 * k1[2], u + h2 * k1[3], v + h2 * k1[4], r + h2 * k1[5], X, Y, N)
-            k3 = rhs(psi + h2 * k2[2], u + h2 * k2[3], v + h2 * k2[4], r + h2 * k2[5], X, Y, N)
-            k4 = rhs(psi + h * k3[2], u + h * k3[3], v + h * k3[4], r + h * k3[5], X, Y, N)
-            h6 = h / 6.0
-            x += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            y += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            psi += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            u += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
-            v += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
-            r += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
-        return np.array((x, y, psi, u, v, r))
+        state = finite_floats(state, 6, "state")
+        return _rk4(self._rhs, state, _saturated_tau(*self._tau_args, finite_floats(cmd, 4, "cmd")), n, h_int, h_last)
+
+    def advance_tau(self, state: Sequence[float], tau: Sequence[float], t_span: float,
+                    h_int: float = 0.01) -> np.ndarray:
+        """Like ``advance``, driven directly by the body-frame tau = [X, Y, N] (N, N, N m), held constant.
+
+        No thruster saturation: tau enters 2.2.2 as given.
+        """
+        n, h_last = substeps(t_span, h_int)
+        state = finite_floats(state, 6, "state")
+        return _rk4(self._rhs, state, finite_floats(tau, 3, "tau"), n, h_int, h_last)
+
+    def advance_tau_ned(self, state: Sequence[float], tau_ned: Sequence[float], t_span: float,
+                        h_int: float = 0.01) -> np.ndarray:
+        """Like ``advance_tau`` with the force given in the NED frame: ``tau_ned = [F_north, F_east, N]``
+        (N, N, N m), held constant in NED.
+
+        The force is rotated into the body frame with the heading of each RK4 stage,
+        [X, Y] = R(psi)^T [F_north, F_east] (Fossen 2011, 2.2.3), so a turning vessel feels it turn.
+        """
+        n, h_last = substeps(t_span, h_int)
+        state = finite_floats(state, 6, "state")
+        return _rk4(self._rhs_ned, state, finite_floats(tau_ned, 3, "tau_ned"), n, h_int, h_last)
+
+
+def _rk4(rhs, state: list[float], tau: Sequence[float], n: int, h_int: float, h_last: float) -> np.ndarray:
+    """Classical RK4 of ``rhs(psi, u, v, r, *tau)`` from ``state`` (six floats): ``n`` substeps of ``h_int``,
+    the last one ``h_last``. x and y do not enter the right-hand side, so they are only accumulated."""
+    x, y, psi, u, v, r = state
+    X, Y, N = tau
+    for i in range(n):
+        h = h_int if i < n - 1 else h_last
+        h2 = 0.5 * h
+        k1 = rhs(psi, u, v, r, X, Y, N)
+        k2 = rhs(psi + h2 * k1[2], u + h2 * k1[3], v + h2 * k1[4], r + h2 * k1[5], X, Y, N)
+        k3 = rhs(psi + h2 * k2[2], u + h2 * k2[3], v + h2 * k2[4], r + h2 * k2[5], X, Y, N)
+        k4 = rhs(psi + h * k3[2], u + h * k3[3], v + h * k3[4], r + h * k3[5], X, Y, N)
+        h6 = h / 6.0
+        x += h6 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        y += h6 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        psi += h6 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        u += h6 * (k1[3] + 2.0 * (k2[3] + k3[3]) + k4[3])
+        v += h6 * (k1[4] + 2.0 * (k2[4] + k3[4]) + k4[4])
+        r += h6 * (k1[5] + 2.0 * (k2[5] + k3[5]) + k4[5])
+    return np.array((x, y, psi, u, v, r))
+
+
+def _ned_force(rhs):
+    """``rhs`` taking the force in the NED frame: [X, Y] = R(psi)^T [F_north, F_east] at the stage's heading."""
+    cos, sin = math.cos, math.sin
+
+    def rhs_ned(psi, u, v, r, Fn, Fe, N):
+        c, s = cos(psi), sin(psi)
+        return rhs(psi, u, v, r, c * Fn + s * Fe, c * Fe - s * Fn, N)
+
+    return rhs_ned
 
 
 def _make_rhs(p: MilliAmpereParams, vc_north: float, vc_east: float):

@@ -10,7 +10,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
-from fmus.build import FMU_NAMES, build_fmus, validate
+from fmus.build import DEFAULT_NAMES, FMU_NAMES, build_fmus, validate
 from fmus.fmu_milliampere import ALT_NAMES
 from fmus.milliampere import MilliAmpereModel
 from fmus.northern_clipper import NorthernClipperModel
@@ -96,16 +96,67 @@ def nc_command(k: int) -> list[float]:
 def test_build_is_idempotent_and_skips_up_to_date_fmus(built_fmus):
     dest = built_fmus["MilliAmpere"].parent
     before = {name: path.stat().st_mtime_ns for name, path in built_fmus.items()}
-    again = build_fmus(dest, FMU_NAMES)
+    again = build_fmus(dest, list(built_fmus))
     assert again == built_fmus
     assert {name: path.stat().st_mtime_ns for name, path in again.items()} == before
     with pytest.raises(ValueError, match="MilliAmpere"):
         build_fmus(dest, ["Milliampere"])
+    assert set(DEFAULT_NAMES) <= set(FMU_NAMES)
+    assert {"MilliAmpere", "NorthernClipper", "MilliAmpere3", "NorthernClipper3"} <= set(DEFAULT_NAMES)
 
 
 @pytest.mark.parametrize("name", ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt"])
 def test_fmpy_validate_reports_no_problems(built_fmus, name):
     assert validate(built_fmus[name]) == []
+
+
+EXPECTED_UNITS = {
+    "N": {"kg": 1, "m": 1, "s": -2}, "m": {"m": 1}, "rad": {"rad": 1}, "m/s": {"m": 1, "s": -1},
+    "rad/s": {"rad": 1, "s": -1}, "s": {"s": 1},
+}
+POSE_VEL_UNITS = dict(zip(POSE_VEL, ("m", "m", "rad", "m/s", "m/s", "rad/s")))
+COMMON_UNITS = {"current_speed": "m/s", "current_direction": "rad", "h_int": "s"}
+UNITS = {
+    "MilliAmpere": {**dict.fromkeys(MA_INPUTS, "N"), **POSE_VEL_UNITS,
+                    **{n + "0": u for n, u in POSE_VEL_UNITS.items()}, **COMMON_UNITS},
+    "NorthernClipper": {**dict.fromkeys(("f1", "f2", "f3"), "N"), "alpha1": "rad", "alpha2": "rad",
+                        **POSE_VEL_UNITS, "alpha1_actual": "rad", "alpha2_actual": "rad",
+                        **{n + "0": u for n, u in POSE_VEL_UNITS.items()}, "alpha1_0": "rad", "alpha2_0": "rad",
+                        **COMMON_UNITS},
+}
+UNITS["MilliAmpereAlt"] = {ALT_NAMES[n]: u for n, u in UNITS["MilliAmpere"].items()}
+
+
+def base_units(unit) -> dict[str, int]:
+    """The non-zero SI exponents of an fmpy ``Unit``'s ``BaseUnit``, asserting factor 1 and offset 0."""
+    bu = unit.baseUnit
+    assert float(bu.factor) == 1.0 and float(bu.offset) == 0.0
+    return {k: int(getattr(bu, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad") if int(getattr(bu, k))}
+
+
+@pytest.mark.parametrize("name", ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt"])
+def test_units_and_default_experiment_are_declared(built_fmus, name):
+    md = fmpy.read_model_description(built_fmus[name])
+    declared = {u.name: base_units(u) for u in md.unitDefinitions}
+    used = {v.name: v.unit for v in md.modelVariables}
+    assert used == UNITS[name]
+    assert declared == {u: EXPECTED_UNITS[u] for u in set(used.values())}
+    assert all(v.declaredType is None for v in md.modelVariables)
+    ex = md.defaultExperiment
+    assert (float(ex.startTime), float(ex.stopTime), float(ex.stepSize)) == (0.0, 600.0, 0.1)
+
+
+def test_unit_definitions_follow_the_fmi2_schema_order(built_fmus):
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    with zipfile.ZipFile(built_fmus["MilliAmpere"]) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    order = ["CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories", "DefaultExperiment",
+             "VendorAnnotations", "ModelVariables", "ModelStructure"]
+    tags = [child.tag for child in root]
+    assert "UnitDefinitions" in tags and "DefaultExperiment" in tags
+    assert tags == sorted(tags, key=order.index)
 
 
 def _variables(path):
