@@ -96,6 +96,11 @@ class Conversion:
         return "" if self.offset == 0.0 else f" + {self.offset:g}"
 
 
+def _a(dimension: str) -> str:
+    words = dimension.replace("_", " ")
+    return ("an " if words[0] in "aeiou" else "a ") + words
+
+
 def describe_exponents(exps: dict[str, int]) -> str:
     parts = [f"{k}^{v}" if v != 1 else k for k, v in exps.items() if v]
     return "·".join(parts) or "dimensionless"
@@ -132,7 +137,7 @@ def conversion_for(variable, unit_definitions, dimension: str, *, factor: float 
         if not _fits(exps, dimension):
             raise UnitError(
                 f"variable {variable.name!r} has unit {unit!r} ({describe_exponents(exps)}), which cannot be "
-                f"a {dimension.replace('_', ' ')} ({' or '.join(describe_exponents(e) for e in DIMENSIONS[dimension])})")
+                f"{_a(dimension)} ({' or '.join(describe_exponents(e) for e in DIMENSIONS[dimension])})")
         f = float(definition.baseUnit.factor)
         if f == 0.0 or not math.isfinite(f):
             raise UnitError(f"variable {variable.name!r}: unit {unit!r} has BaseUnit factor {f!r}")
@@ -145,6 +150,6 @@ def conversion_for(variable, unit_definitions, dimension: str, *, factor: float 
             f"{{ variable = {variable.name!r}, factor = ..., offset = ... }} (SI = factor * value + offset)")
     dim, f, o = known
     if dim != dimension:
-        raise UnitError(f"variable {variable.name!r} has unit {unit!r} (a {dim.replace('_', ' ')}), which cannot be "
-                        f"a {dimension.replace('_', ' ')}")
+        raise UnitError(f"variable {variable.name!r} has unit {unit!r} ({_a(dim)}), which cannot be "
+                        f"{_a(dimension)}")
     return Conversion(f, o, unit, "unit_name")
