@@ -10,8 +10,10 @@ from fmus.build import build_fmus
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory) -> dict[str, Path]:
-    """name -> path of MilliAmpere.fmu, NorthernClipper.fmu and MilliAmpereAlt.fmu, built into a session tmp dir."""
-    return build_fmus(tmp_path_factory.mktemp("fmus"), ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt"])
+    """name -> path of Berth's FMUs (FMI 2.0 MilliAmpere, NorthernClipper, MilliAmpereAlt; FMI 3.0 MilliAmpere3,
+    NorthernClipper3 in fmi3/), built into a session tmp dir."""
+    return build_fmus(tmp_path_factory.mktemp("fmus"), ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt",
+                                                        "MilliAmpere3", "NorthernClipper3"])
 
 
 @pytest.fixture(scope="session")

@@ -1,0 +1,1 @@
+"""Shared test set-up: puts tests/ on sys.path, so tests import the third-party-shaped plants as ``plants``."""
