@@ -75,8 +75,8 @@ class VesselSlave(VesselCore, Fmi2Slave):
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         self._time = float(start_time)
 
-    def to_xml(self, model_options: dict[str, str] = {}) -> Element:  # noqa: B006 (pythonfmu's signature)
-        root = super().to_xml(model_options)
+    def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
+        root = super().to_xml({} if model_options is None else model_options)
         variables = self.variables()
         units = {v.name: v.unit for v in variables}
         for scalar in root.find("ModelVariables"):

@@ -27,7 +27,8 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["PLANT_KINDS", "PlantKind", "UNIT_DEFINITIONS", "build_plant", "START_POSE_NOINIT"]
+__all__ = ["DEG", "KNOT", "PLANT_KINDS", "PlantBuildError", "PlantKind", "START_POSE_NOINIT", "UNIT_DEFINITIONS",
+           "build_plant"]
 
 _FMUS = Path(__file__).resolve().parents[2] / "fmus"
 
@@ -261,7 +262,7 @@ class PlantBuildError(RuntimeError):
     """The builder (pythonfmu or pythonfmu3) failed; the message carries its output."""
 
 
-def _script(kind: str, spec: PlantKind, dynamics: str) -> str:
+def _script(spec: PlantKind, dynamics: str) -> str:
     if spec.fmi == 3:
         units = {u: UNIT_DEFINITIONS[u] for u in dict.fromkeys(
             [*spec.inputs.values(), *spec.outputs.values(), *(u for u, _ in spec.parameters.values()), "s"])}
@@ -308,7 +309,7 @@ def build_plant(kind: str, dest: Path) -> Path:
     with tempfile.TemporaryDirectory(prefix="berth_plant_") as tmp:
         stage = Path(tmp) / "src"
         (stage / "data").mkdir(parents=True)
-        (stage / f"{stem}.py").write_text(_script(kind, spec, dynamics))
+        (stage / f"{stem}.py").write_text(_script(spec, dynamics))
         shutil.copyfile(_FMUS / "milliampere.py", stage / f"{dynamics}.py")
         for helper in ("_rk4.py", "params.py"):
             shutil.copyfile(_FMUS / helper, stage / helper)
