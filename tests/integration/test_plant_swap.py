@@ -209,3 +209,22 @@ def test_scenario_factor_overrides_the_declared_unit(tmp_path, fmu_dir, plants):
     sc.write_text(sc.read_text().replace('psi = "pos.heading"', 'psi = { variable = "pos.heading", factor = 1.0 }'))
     res = berth("run", sc, "--out", tmp_path / "run", "--run-id", "bad-factor", fmu_dir=fmu_dir)
     assert res.returncode == 2 and "start.pose" in res.stdout
+
+
+def test_model_exchange_only_fmu_is_refused_saying_what_it_offers(tmp_path, fmu_dir, built_fmus):
+    """A model-exchange export (the same FMU with its CoSimulation element turned into ModelExchange)."""
+    import re
+    import zipfile
+
+    src, me = built_fmus["MilliAmpere"], tmp_path / "OnlyME.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(me, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = re.sub(rb"<CoSimulation\b[^>]*?(/?)>", rb'<ModelExchange modelIdentifier="MilliAmpere"\1>', data)
+                data = data.replace(b"</CoSimulation>", b"</ModelExchange>")
+            zout.writestr(item, data)
+    sc = write_scenario(tmp_path / "me.toml", HOLD, {"[vessel]\n": f'[vessel]\nfmu = "{me}"\n'})
+    res = berth("run", sc, "--out", tmp_path / "run", "--run-id", "me-only", fmu_dir=fmu_dir)
+    assert res.returncode == 2
+    assert "offers model exchange but not co-simulation" in res.stdout
