@@ -196,12 +196,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--force", action="store_true", help="rebuild even if up to date")
     parser.add_argument("--validate", action="store_true", help="run fmpy validation on the results")
     parser.add_argument("-v", "--verbose", action="store_true", help="say what was built")
+    parser.add_argument("--no-native", action="store_true",
+                        help="skip the compiled C FMUs (fmus/native; built by default into <dest>/native, native3)")
     args = parser.parse_args(argv)
     try:
         paths = build_fmus(args.dest, args.names, force=args.force, verbose=args.verbose)
     except FmuBuildError as exc:
         print(exc, file=sys.stderr)
         return 1
+    if not args.no_native:
+        from .native.build import NativeBuildError, build_native_fmus
+
+        try:
+            paths.update(build_native_fmus(args.dest, force=args.force))
+        except NativeBuildError as exc:  # no C compiler: runs fall back to the pythonfmu FMUs
+            print(f"native FMUs not built ({exc}); runs use the pythonfmu FMUs", file=sys.stderr)
     status = 0
     if args.validate:
         for name, path in paths.items():

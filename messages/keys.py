@@ -10,6 +10,8 @@
 | ``plan_ack``        | planner -> controller       | PlanAck (plan kept at an instant)|
 | ``obstacles``       | sensor -> planner           | Obstacles                        |
 | ``event``           | anyone -> all               | Event                            |
+| ``plant/step``      | orchestrator -> plant       | PlantStep (inputs, advance)      |
+| ``plant/sample``    | plant -> orchestrator       | PlantSample (outputs at a step)  |
 | ``rrd/<role>``      | participant -> orchestrator | RecordingSegment (Rerun bytes)   |
 | ``alive/<role>``    | liveliness token            | presence; its loss is a failure  |
 | ``info/<role>``     | participant (queryable)     | ParticipantInfo                  |
@@ -73,6 +75,14 @@ class RunKeys:
     @property
     def obstacles(self) -> str:
         return f"{self.prefix}/obstacles"
+
+    @property
+    def plant_step(self) -> str:
+        return f"{self.prefix}/plant/step"
+
+    @property
+    def plant_sample(self) -> str:
+        return f"{self.prefix}/plant/sample"
 
     @property
     def event(self) -> str:

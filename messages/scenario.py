@@ -55,9 +55,11 @@ VESSEL_MODELS = ("milliampere", "northern_clipper")
 PLANT_INPUTS = ("thrusters", "tau_body", "tau_ned")
 PLANT_OUTPUTS = ("eta_nu", "eta")
 FMI_VERSIONS = ("2.0", "3.0")
+IMPLEMENTATIONS = ("auto", "native", "python")
 OBSERVERS = ("auto", "none", "passive")
 OBSTACLE_KINDS = ("known", "hidden", "moving")
 PACES = ("lockstep", "realtime")
+PLANT_PLACES = ("auto", "in_process", "process")
 
 Point = tuple[float, float]
 Pose = tuple[float, float, float]
@@ -83,6 +85,9 @@ class VesselConfig:
     fmi_version: str = "2.0"
     """Which of Berth's own FMUs when ``fmu`` is empty: "2.0" (build/fmus/<Model>.fmu) or "3.0"
     (build/fmus/fmi3/<Model>.fmu). A given ``fmu`` may be FMI 1.0, 2.0 or 3.0 co-simulation."""
+    implementation: str = "auto"
+    """Which of Berth's own FMUs when ``fmu`` is empty: native (compiled C, fmus/native) | python (pythonfmu,
+    the readable reference) | auto (native where it was built, else python)."""
     inputs: str = "thrusters"
     """The plant's inputs: thrusters (the vessel's per-thruster commands) | tau_body (X, Y, N in the body
     frame) | tau_ned (F_north, F_east, N)."""
@@ -214,6 +219,10 @@ class RunConfig:
     """Wall time a participant may take to answer one step before it counts as stalled."""
     fmu_internal_step_s: float = 0.01
     """The plant's fixed RK4 step (the FMU's h_int parameter)."""
+    plant: str = "auto"
+    """Where the plant FMU runs: in_process (stepped by the orchestrator) | process (the plant participant,
+    `berth plant`, behind the step watchdog: a crash or hang of the FMU ends the run cleanly) | auto (Berth's
+    own FMUs in process, any other FMU (vessel.fmu set) in its own process)."""
 
 
 @dataclass(frozen=True)
@@ -260,9 +269,15 @@ class Scenario:
         return self.control.observer == "passive" or (self.control.observer == "auto" and self.vessel.outputs == "eta")
 
     @property
+    def plant_in_process(self) -> bool:
+        """The orchestrator steps the FMU itself (else the plant participant does)."""
+        return self.run.plant == "in_process" or (self.run.plant == "auto" and not self.vessel.fmu)
+
+    @property
     def roles(self) -> tuple[str, ...]:
         """The participant processes this scenario needs."""
-        roles = ["controller"]
+        roles = [] if self.plant_in_process else ["plant"]
+        roles.append("controller")
         if self.planner.method != "none":
             roles.append("planner")
         if self.has_sensor:
@@ -421,6 +436,7 @@ def _validate(sc: Scenario) -> Scenario:
     _choice(src, "vessel.inputs", sc.vessel.inputs, PLANT_INPUTS)
     _choice(src, "vessel.outputs", sc.vessel.outputs, PLANT_OUTPUTS)
     _choice(src, "vessel.fmi_version", sc.vessel.fmi_version, FMI_VERSIONS)
+    _choice(src, "vessel.implementation", sc.vessel.implementation, IMPLEMENTATIONS)
     _choice(src, "control.observer", sc.control.observer, OBSERVERS)
     if sc.vessel.outputs == "eta" and sc.control.observer == "none":
         raise ScenarioError(f"{src}: vessel.outputs = 'eta' gives the controller no velocity; control.observer "
@@ -438,6 +454,7 @@ def _validate(sc: Scenario) -> Scenario:
     _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
     _choice(src, "control.mode", sc.control.mode, CONTROL_MODES)
     _choice(src, "run.pace", sc.run.pace, PACES)
+    _choice(src, "run.plant", sc.run.plant, PLANT_PLACES)
     _choice(src, "planner.dynamic_obstacles", sc.planner.dynamic_obstacles, ("wait", "predict"))
     for key, value in (
         ("run.step_s", sc.run.step_s),

@@ -25,6 +25,8 @@ __all__ = [
     "ObstacleTrack",
     "Obstacles",
     "PlanAck",
+    "PlantStep",
+    "PlantSample",
     "MESSAGE_TYPES",
 ]
 
@@ -38,6 +40,7 @@ EVENT_KINDS = (
     "participant_lost",
     "participant_stalled",
     "plant_error",
+    "plant_lost",
     "bad_message",
     "solve_failed",
     "no_path",
@@ -219,8 +222,42 @@ class PlanAck:
     plan_id: int
 
 
+@dataclass(frozen=True)
+class PlantStep:
+    """Orchestrator -> plant participant: set ``inputs`` (SI, by input role) and advance from ``t`` by ``h``
+    (``advance = False``: only report the outputs at ``step``, e.g. step 0). Answered by one ``PlantSample``;
+    a repeated request gets the same answer (idempotent, like states and commands)."""
+
+    TYPE = "plant_step"
+    step: int
+    t: float
+    h: float
+    inputs: dict[str, float]
+    advance: bool = True
+
+
+@dataclass(frozen=True)
+class PlantSample:
+    """Plant participant -> orchestrator: the plant's outputs at ``step`` (t = step * h), in SI."""
+
+    TYPE = "plant_sample"
+    step: int
+    t: float
+    eta: tuple[float, float, float]
+    nu: tuple[float, float, float] | None = None
+    """The plant's body velocity, if it has one."""
+    feedback: dict[str, float] = field(default_factory=dict)
+    """Feedback roles (e.g. alpha1_actual, rad)."""
+    extras: dict[str, float] = field(default_factory=dict)
+    """Outputs no role maps, by variable name (FMU units)."""
+    interface: dict[str, Any] = field(default_factory=dict)
+    """The resolved interface (``PlantInterface.describe()``), in the first sample."""
+    error: str = ""
+    """Non-empty: the plant failed (FMU error, bad configuration); the message says why."""
+
+
 MESSAGE_TYPES = {
     cls.TYPE: cls
     for cls in (VesselState, ThrusterCommand, Plan, Event, ParticipantInfo, RunInfo, ObstacleTrack, Obstacles,
-                PlanAck)
+                PlanAck, PlantStep, PlantSample)
 }

@@ -37,6 +37,8 @@ def build_parser(prog: str = "berth run") -> argparse.ArgumentParser:
     p.add_argument("--fmu", default=None, help="override vessel.fmu (the plant FMU)")
     p.add_argument("--dynamic-obstacles", choices=("wait", "predict"), default=None,
                    help="override planner.dynamic_obstacles (moving obstacles: stop-and-wait or predict)")
+    p.add_argument("--plant", choices=("auto", "in_process", "process"), default=None,
+                   help="override run.plant: step the FMU in the orchestrator or in its own process (berth plant)")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="override run.max_time_s")
     add_zenoh_args(p)
     return p
@@ -53,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
         scenario=args.scenario, out_dir=args.out, run_id=args.run_id, pace=pace, realtime_factor=factor,
         spawn=not args.no_spawn, listen=listen, zenoh=replace(zopts, listen=zopts.listen[1:]),
         method=args.method, fmu=args.fmu, max_time_s=args.max_time, dynamic_obstacles=args.dynamic_obstacles,
+        plant=args.plant,
     )
     return run_main(opts)
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from plant.errors import PlantConfigError, PlantError
 
-__all__ = ["CoSimError", "PlantError", "PlantConfigError", "ParticipantError", "ParticipantLost",
+__all__ = ["CoSimError", "PlantError", "PlantConfigError", "PlantLost", "ParticipantError", "ParticipantLost",
            "ParticipantStalled", "StartupError"]
 
 
@@ -35,3 +35,13 @@ class StartupError(CoSimError):
     """A participant did not appear, or exited, before the run started."""
 
     exit_reason = "startup_failed"
+
+
+class PlantLost(PlantError):
+    """The plant participant crashed, vanished or did not answer a step within run.step_timeout_s."""
+
+    exit_reason = "plant_lost"
+
+    def __init__(self, role: str, message: str):
+        super().__init__(message)
+        self.role = role

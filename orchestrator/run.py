@@ -45,30 +45,21 @@ from messages.types import Event, Plan, RunInfo, ThrusterCommand, VesselState
 from messages.world import obstacle_polygon_at
 
 from plant.errors import PlantConfigError, PlantError
-from plant.fmu import FmuPlant, PlantOutputs
+from plant.fmu import FmuPlant
+from plant.setup import check_interface, open_plant, plant_path
 
-from .errors import CoSimError, ParticipantLost, ParticipantStalled
+from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantLost
+from .remote_plant import RemotePlant
 from .metrics import DockMonitor, body_velocity, clearance, hull_vertices, percentiles
 from .supervisor import Supervisor
 
-__all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_INPUT", "EXIT_FAILURE",
-           "default_fmu_path"]
+__all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_INPUT", "EXIT_FAILURE"]
 
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_BAD_INPUT, EXIT_FAILURE = 0, 1, 2, 3
 RESEND_S = 1.0
 """Wall seconds between re-sends of an unanswered state (participants answer duplicates idempotently)."""
 
-FMU_NAMES = {"milliampere": "MilliAmpere", "northern_clipper": "NorthernClipper"}
-FMU_FOLDERS = {"2.0": "", "3.0": "fmi3"}
-"""Berth's own FMUs by FMI version, under BERTH_FMU_DIR (default build/fmus)."""
-START_SPEED_TOLERANCE = 0.05
-"""How far (m/s, rad/s) the plant's first velocity may be from start.velocity."""
 _log = logging.getLogger("berth.orchestrator")
-
-
-def default_fmu_path(model: str, fmi_version: str = "2.0") -> Path:
-    base = Path(os.environ.get("BERTH_FMU_DIR", "build/fmus"))
-    return base / FMU_FOLDERS[fmi_version] / f"{FMU_NAMES[model]}.fmu"
 
 
 @dataclass(frozen=True)
@@ -94,6 +85,8 @@ class RunOptions:
     max_time_s: float | None = None
     dynamic_obstacles: str | None = None
     """Override planner.dynamic_obstacles (wait | predict)."""
+    plant: str | None = None
+    """Override run.plant (auto | in_process | process)."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -198,7 +191,7 @@ class _Run:
                 self.bus.publish(self.bus.keys.event, ev)
             except Exception:
                 _log.exception("could not publish event %s", kind)
-        log = _log.warning if kind in ("participant_lost", "participant_stalled", "plant_error") else _log.info
+        log = _log.warning if kind in ("participant_lost", "participant_stalled", "plant_error", "plant_lost") else _log.info
         log("event %s at t=%.1f s: %s", kind, t, message)
 
     def _record_event(self, ev: Event) -> None:
@@ -210,65 +203,22 @@ class _Run:
 
     # -- setup ------------------------------------------------------------------------------------
     def setup_plant(self) -> None:
-        """Load the plant, resolve its interface against the scenario, initialise it at the start and check
-        that it starts there; every problem is a PlantConfigError naming the scenario file (exit 2)."""
+        """In process: load the plant, resolve its interface, initialise it at the start and check it starts
+        there (``plant.setup.open_plant``; every problem a PlantConfigError naming the scenario, exit 2). Out of
+        process: the same check on the model description where the FMU is readable here, so a bad map still
+        exits 2 before anything starts; the plant participant opens it."""
         sc = self.sc
-        src = sc.source or "<scenario>"
-        path = Path(self.opts.fmu or sc.vessel.fmu or default_fmu_path(sc.vessel.model, sc.vessel.fmi_version))
-        try:
-            self.plant = FmuPlant(path, self.params.commands, inputs=sc.vessel.inputs, outputs=sc.vessel.outputs,
-                                  ports=sc.vessel.ports, unzip_dir=self.out / "fmu", key=f"{src}: vessel.ports")
-        except PlantConfigError as exc:
-            raise PlantConfigError(str(exc) if str(exc).startswith(src) else f"{src}: {exc}") from None
-        itf = self.plant.interface
-        where = f"the plant {path.name} (model {itf.model_name!r})"
-        if sc.environment.current_speed > 0:
-            missing = [r for r in ("current_speed", "current_direction") if r not in itf.ports]
-            if missing:
-                raise PlantConfigError(
-                    f"{src}: environment.current_speed = {sc.environment.current_speed} m/s, but {where} has no "
-                    f"parameter for role(s) {', '.join(missing)}; map them in [vessel.ports] or set no current")
-        if any(sc.start.velocity) and not all(r in itf.ports for r in ("u0", "v0", "r0")):
-            raise PlantConfigError(f"{src}: start.velocity = {list(sc.start.velocity)}, but {where} has no "
-                                   "initial-velocity parameters (roles u0, v0, r0): it starts at rest; set "
-                                   "start.velocity = [0, 0, 0] or map them in [vessel.ports]")
-        x, y, psi = sc.start.pose
-        u, v, r = sc.start.velocity
-        self.plant.setup({
-            "x0": x, "y0": y, "psi0": psi, "u0": u, "v0": v, "r0": r,
-            "current_speed": sc.environment.current_speed,
-            "current_direction": math.radians(sc.environment.current_direction_deg),
-            "h_int": sc.run.fmu_internal_step_s,
-        })
-        self._check_start(self.plant.outputs(), where, src)
-        if sc.vessel.outputs == "eta" and not itf.has_velocity:
+        path = plant_path(sc, self.opts.fmu)
+        if sc.plant_in_process:
+            self.plant = open_plant(sc, path, self.out / "fmu")
+            itf = self.plant.interface
+            _log.info("plant %s (in process): %s", path, json.dumps(itf.describe()))
+        else:
+            itf = check_interface(sc, path) if path.is_file() else None
+            self.plant = RemotePlant(sc, path, itf)
+            _log.info("plant %s: in its own process (berth plant)", path)
+        if sc.vessel.outputs == "eta" and (itf is None or not itf.has_velocity):
             self.nu_source = "finite_difference"
-        _log.info("plant %s: %s", path, json.dumps(itf.describe()))
-
-    def _check_start(self, out: PlantOutputs, where: str, src: str) -> None:
-        """The plant's first outputs must be the scenario's start (catches FMUs without initial-state
-        parameters that start elsewhere, and initial-state parameters in the wrong unit)."""
-        sc = self.sc
-        itf = self.plant.interface
-        x, y, psi = sc.start.pose
-        d_pos = math.hypot(out.eta[0] - x, out.eta[1] - y)
-        d_psi = abs(math.degrees((out.eta[2] - psi + math.pi) % (2 * math.pi) - math.pi))
-        if d_pos > sc.vessel.start_tolerance_m or d_psi > sc.vessel.start_tolerance_deg:
-            how = ("it has no initial-pose parameters (roles x0, y0, psi0): set start.pose to where the FMU "
-                   "starts, or map its initial-state parameters in [vessel.ports]") if not itf.has_initial_pose else \
-                  ("check the initial-state ports and their units: "
-                   + ", ".join(f"{r} -> {itf.ports[r].variable} ({itf.ports[r].conversion.describe()})"
-                               for r in ("x0", "y0", "psi0")))
-            raise PlantConfigError(
-                f"{src}: {where} starts at pose [{out.eta[0]:.3f}, {out.eta[1]:.3f}, {out.eta[2]:.5f}] but start.pose "
-                f"is [{x:g}, {y:g}, {psi:g}] (off by {d_pos:.3f} m and {d_psi:.2f} deg; tolerance "
-                f"vessel.start_tolerance_m = {sc.vessel.start_tolerance_m:g}, start_tolerance_deg = "
-                f"{sc.vessel.start_tolerance_deg:g}); {how}")
-        if out.nu is not None:
-            dv = max(abs(a - b) for a, b in zip(out.nu, sc.start.velocity))
-            if dv > START_SPEED_TOLERANCE:
-                raise PlantConfigError(f"{src}: {where} starts with velocity {list(out.nu)} but start.velocity is "
-                                       f"{list(sc.start.velocity)}; check the ports u0, v0, r0 and their units")
 
     def setup_bus(self) -> str:
         listen = self.opts.listen or free_tcp_endpoint()
@@ -280,6 +230,8 @@ class _Run:
         self.bus.subscribe(self.bus.keys.command, ThrusterCommand, lambda m: self.inbox.put(("command", m)))
         self.bus.subscribe(self.bus.keys.event, Event, self._on_event)
         self.bus.subscribe(self.bus.keys.plan, Plan, self._on_plan)
+        if isinstance(self.plant, RemotePlant):
+            self.plant.attach(self.bus)
         if self.sc.estimates_velocity:
             self.bus.subscribe(self.bus.keys.estimate, VesselState, self._on_estimate)
         self.bus.subscribe_raw(self.bus.keys.rrd("*"), self.collector.on_segment)
@@ -396,6 +348,8 @@ class _Run:
             return item[1]
         if kind == "lost":
             _, role, reason = item
+            if role == "plant":
+                raise PlantLost(role, f"the plant participant was lost: {reason}")
             raise ParticipantLost(role, f"participant {role!r} lost: {reason}")
         if kind == "event":
             ev: Event = item[1]
@@ -639,6 +593,10 @@ def main(opts: RunOptions) -> int:
             overrides.setdefault("planner", {})["dynamic_obstacles"] = opts.dynamic_obstacles
         if opts.pace:
             overrides.setdefault("run", {})["pace"] = opts.pace
+        if opts.plant:
+            overrides.setdefault("run", {})["plant"] = opts.plant
+        if opts.fmu:  # in the scenario, so a plant participant opens the same FMU
+            overrides["vessel"] = {"fmu": str(Path(opts.fmu).resolve())}
         if overrides:
             sc = with_overrides(sc, **overrides)
         run_id = validate_run_id(opts.run_id or f"{sc.name[:40]}-{uuid.uuid4().hex[:8]}")
@@ -666,6 +624,15 @@ def main(opts: RunOptions) -> int:
         run.supervisor = Supervisor(run.bus, sc.roles, run.inbox, out_dir, spawn=opts.spawn, connect=endpoint)
         print(f"berth run: run id {run_id}, endpoint {endpoint}, out {out_dir}", flush=True)
         run.supervisor.start(run_id, sc.run.startup_timeout_s)
+        if isinstance(run.plant, RemotePlant):
+            try:
+                run.plant.start(run.supervisor)
+            except PlantConfigError as exc:
+                run.exit_reason, run.failure = "bad_fmu", str(exc)
+                _log.error("%s", exc)
+                print(f"berth run: {exc}", flush=True)
+                code = EXIT_BAD_INPUT
+                return code
         run.event("run_started", f"pace {run.pace}", participants=list(sc.roles))
         run.loop()
         code = EXIT_REACHED if run.exit_reason in ("reached", "docked") else EXIT_NOT_REACHED
@@ -673,7 +640,7 @@ def main(opts: RunOptions) -> int:
         run.exit_reason = exc.exit_reason
         run.failure = str(exc)
         kind = {"participant_lost": "participant_lost", "participant_stalled": "participant_stalled",
-                "plant_error": "plant_error"}.get(exc.exit_reason, "info")
+                "plant_error": "plant_error", "plant_lost": "plant_lost"}.get(exc.exit_reason, "info")
         extra = {"role": exc.role} if hasattr(exc, "role") else {}
         run.event(kind, str(exc), **extra)
         if run.plant is not None and run.plant.fmu is not None:

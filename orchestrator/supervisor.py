@@ -134,6 +134,25 @@ class Supervisor:
                     h.alive = False
                 self.inbox.put(("lost", role, f"process {h.process.pid} exited with code {h.process.returncode}"))
 
+    def kill(self, role: str) -> None:
+        """Kill a spawned participant now (a hung plant): it will send nothing more, so the end of the run
+        does not wait for it."""
+        h = self.participants.get(role)
+        if h is None:
+            return
+        with self._alive_changed:
+            h.alive = False
+            self._alive_changed.notify_all()
+        if h.process is not None and h.process.poll() is None:
+            h.process.kill()
+            try:
+                h.process.wait(timeout=2)
+            except subprocess.TimeoutExpired:
+                pass
+
+    def why_lost(self, role: str) -> str:
+        return self._why_lost(self.participants[role])
+
     def stop(self, grace_s: float = 10.0) -> None:
         """Wait for spawned participants to exit by themselves (after run_end), then terminate stragglers."""
         self._running = False

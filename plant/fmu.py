@@ -17,6 +17,7 @@ FMU is refused with a ``PlantConfigError`` saying what it offers.
 from __future__ import annotations
 
 import collections
+import ctypes
 import logging
 import math
 import shutil
@@ -127,6 +128,14 @@ class _Fmi1(_Backend):
             pass
         self._callbacks = cb
         self.fmu.instantiate(functions=cb)
+        # fmpy 0.3.32 declares these FMI 1.0 functions as returning a string, so any status but OK (a refused
+        # step) crashes the host when ctypes reads it: they return fmiStatus, an int
+        for fn in ("fmi1DoStep", "fmi1InitializeSlave", "fmi1CancelStep", "fmi1SetRealInputDerivatives",
+                   "fmi1GetRealOutputDerivatives", "fmi1GetStatus", "fmi1GetRealStatus", "fmi1GetIntegerStatus",
+                   "fmi1GetBooleanStatus", "fmi1GetStringStatus"):
+            f = self.fmu._functions.get(fn)
+            if f is not None:
+                f.restype = ctypes.c_int
         if not self.fmu.component:
             raise FMICallException(function="fmiInstantiateSlave", status=3)
 

@@ -18,5 +18,10 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def fmu_dir(built_fmus) -> Path:
-    """The folder holding the session's FMUs (what BERTH_FMU_DIR points runs at)."""
-    return built_fmus["MilliAmpere"].parent
+    """The folder holding the session's FMUs (what BERTH_FMU_DIR points runs at), with the native (compiled C)
+    FMUs in native/ and native3/, which runs pick by default, as after `make fmus`."""
+    from fmus.native.build import build_native_fmus
+
+    d = built_fmus["MilliAmpere"].parent
+    build_native_fmus(d)
+    return d

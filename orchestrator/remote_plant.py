@@ -1,0 +1,125 @@
+"""The plant participant (``berth plant``) seen from the orchestrator: the plant's surface over the bus, behind
+the step watchdog.
+
+Protocol (one request and one reply per step; ``messages.types.PlantStep`` / ``PlantSample``):
+
+1. After the plant participant is alive, the orchestrator sends ``PlantStep(step=0, advance=False)``; the plant
+   answers ``PlantSample`` 0: its outputs at the start and its resolved interface (or ``error``: exit 2).
+2. Step k: ``PlantStep(step=k, t, h, inputs)`` on ``plant/step``; the plant sets the inputs, advances from t by
+   h and answers ``PlantSample`` k + 1 on ``plant/sample``. An unanswered request is re-sent every second;
+   the plant answers a repeated request with the same sample, so a lost message delays a run, never changes it.
+3. Watchdog: no answer within ``run.step_timeout_s``, or the plant's liveliness token (process) gone, is a
+   ``PlantLost``: the run ends with a ``plant_lost`` event (exit 3), and a hung plant process is killed.
+
+Anything that speaks this protocol (a real-time simulator, a bridge to a vessel) can stand in for the plant.
+"""
+from __future__ import annotations
+
+import queue
+import time
+from pathlib import Path
+
+from fmus.params import load_vessel
+from messages.types import PlantSample, PlantStep
+from plant.errors import PlantConfigError, PlantError
+from plant.fmu import PlantOutputs
+from plant.interface import PlantInterface, command_roles
+
+from .errors import PlantLost
+
+__all__ = ["RemotePlant"]
+
+RESEND_S = 1.0
+POLL_S = 0.05
+
+
+class _RemoteInterface:
+    """What the orchestrator needs of a remote plant's interface: the input roles and the description."""
+
+    def __init__(self, commands: tuple[str, ...], local: PlantInterface | None):
+        self.commands = commands
+        self._local = local
+        self.description: dict = local.describe() if local is not None else {}
+
+    @property
+    def has_velocity(self) -> bool:
+        ports = self.description.get("ports", {})
+        return all(r in ports for r in ("u", "v", "r"))
+
+    def describe(self) -> dict:
+        return {**self.description, "process": "plant participant"}
+
+
+class RemotePlant:
+    """The surface of ``plant.fmu.FmuPlant`` (``set_inputs``, ``do_step``, ``outputs``, ``close``) over the bus."""
+
+    def __init__(self, sc, path: Path, local_interface: PlantInterface | None):
+        self.sc = sc
+        self.path = path
+        self.interface = _RemoteInterface(command_roles(load_vessel(sc.vessel.model).commands, sc.vessel.inputs),
+                                          local_interface)
+        self.timeout_s = sc.run.step_timeout_s
+        self.bus = None
+        self.supervisor = None
+        self._q: queue.Queue = queue.Queue()
+        self._inputs: list[float] = [0.0] * len(self.interface.commands)
+        self._last: PlantSample | None = None
+        self.fmu = None
+        """Never an fmpy instance: set_inputs after a loss is a no-op."""
+
+    def attach(self, bus) -> None:
+        """Subscribe to the plant's samples (before the participants start)."""
+        self.bus = bus
+        bus.subscribe(bus.keys.plant_sample, PlantSample, self._q.put)
+
+    def start(self, supervisor) -> None:
+        """Ask for sample 0; PlantConfigError if the plant participant could not open its FMU."""
+        self.supervisor = supervisor
+        smp = self._request(PlantStep(step=0, t=0.0, h=0.0, inputs={}, advance=False), want=0)
+        if smp.interface:
+            self.interface.description = dict(smp.interface)
+
+    def _request(self, req: PlantStep, want: int) -> PlantSample:
+        self.bus.publish(self.bus.keys.plant_step, req)
+        t0 = time.monotonic()
+        resend = t0 + RESEND_S
+        while True:
+            now = time.monotonic()
+            if now - t0 > self.timeout_s:
+                self.supervisor.kill("plant")
+                raise PlantLost("plant", f"the plant did not answer step {req.step} within {self.timeout_s:g} s "
+                                         "(run.step_timeout_s): is the FMU hanging in doStep? The plant process was killed")
+            try:
+                smp = self._q.get(timeout=POLL_S)
+            except queue.Empty:
+                hd = self.supervisor.participants.get("plant")
+                if hd is not None and (not hd.alive or (hd.process is not None and hd.process.poll() is not None)):
+                    raise PlantLost("plant", f"the plant participant was lost at step {req.step}: "
+                                             f"{self.supervisor.why_lost('plant')}")
+                if now >= resend:
+                    self.bus.publish(self.bus.keys.plant_step, req)
+                    resend = now + RESEND_S
+                continue
+            if smp.step != want:
+                continue
+            if smp.error:
+                if want == 0:
+                    raise PlantConfigError(smp.error)
+                raise PlantError(f"plant participant: {smp.error}")
+            self._last = smp
+            return smp
+
+    def set_inputs(self, values) -> None:
+        self._inputs = [float(v) for v in values]
+
+    def do_step(self, t: float, h: float) -> None:
+        k = int(round(t / h))
+        self._request(PlantStep(step=k, t=t, h=h, inputs=dict(zip(self.interface.commands, self._inputs))),
+                      want=k + 1)
+
+    def outputs(self) -> PlantOutputs:
+        s = self._last
+        return PlantOutputs(tuple(s.eta), tuple(s.nu) if s.nu is not None else None, dict(s.feedback), dict(s.extras))
+
+    def close(self) -> None:
+        pass

@@ -1,0 +1,73 @@
+"""The plant participant: ``berth plant --run ID --connect ENDPOINT [--fmu PATH]``.
+
+It opens the scenario's plant FMU (``plant.setup.open_plant``: the same checks as in process) in its own
+process and steps it on request, one ``PlantSample`` for each ``PlantStep`` (protocol in
+``orchestrator.remote_plant``). A crash or hang here cannot take the orchestrator with it: the orchestrator's
+watchdog ends the run with ``plant_lost`` and writes the summary and recording. Started by hand on another host
+(``berth run --no-spawn``), ``--fmu`` names the FMU file on that host.
+"""
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+from pathlib import Path
+
+from messages.participant import Participant
+from messages.types import PlantSample, PlantStep
+
+from .errors import PlantError
+from .setup import open_plant, plant_path
+
+__all__ = ["run_participant"]
+
+_log = logging.getLogger("berth.plant")
+
+
+def run_participant(p: Participant, fmu: str | None = None) -> int:
+    sc = p.scenario
+    path = plant_path(sc, fmu)
+    requests = p.bus.subscribe_queue(p.bus.keys.plant_step, PlantStep)
+    unzip = Path(tempfile.mkdtemp(prefix=f"berth-plant-{p.run_info.run}-"))
+    plant, error = None, ""
+    try:
+        plant = open_plant(sc, path, unzip)
+        _log.info("plant %s open: FMI %s, model %s", path, plant.md.fmiVersion, plant.name)
+    except (PlantError, OSError) as exc:
+        error = str(exc)
+        _log.error("%s", exc)
+    p.ready()
+    last: PlantSample | None = None
+    try:
+        for req in p.incoming(requests):
+            want = req.step + 1 if req.advance else req.step
+            if last is not None and want <= last.step:
+                if want == last.step:
+                    p.bus.publish(p.bus.keys.plant_sample, last)  # a re-sent request: the same answer
+                continue
+            t = req.t + req.h if req.advance else req.t
+            if error:
+                last = PlantSample(step=want, t=t, eta=(0.0, 0.0, 0.0), error=error)
+            else:
+                try:
+                    if req.advance:
+                        plant.set_inputs([req.inputs[r] for r in plant.interface.commands])
+                        plant.do_step(req.t, req.h)
+                    out = plant.outputs()
+                    last = PlantSample(step=want, t=t, eta=out.eta, nu=out.nu, feedback=out.feedback,
+                                       extras=out.extras,
+                                       interface=plant.interface.describe() if want == 0 else {})
+                except KeyError as exc:
+                    error = f"step {req.step}: the request lacks input {exc.args[0]!r}"
+                    last = PlantSample(step=want, t=t, eta=(0.0, 0.0, 0.0), error=error)
+                except PlantError as exc:
+                    error = str(exc)
+                    _log.error("%s", exc)
+                    last = PlantSample(step=want, t=t, eta=(0.0, 0.0, 0.0), error=error)
+            p.bus.publish(p.bus.keys.plant_sample, last)
+    finally:
+        if plant is not None:
+            plant.close()
+        shutil.rmtree(unzip, ignore_errors=True)
+    _log.info("plant stopping: %s", p.end_reason)
+    return 0 if p.ended.is_set() else 3
