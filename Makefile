@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.berth-installed
 FMU_DIR := build/fmus
 FMU_STAMP := $(FMU_DIR)/.built
-FMU_SOURCES := $(wildcard fmus/*.py) $(wildcard fmus/data/*.toml)
+FMU_SOURCES := $(wildcard fmus/*.py) $(wildcard fmus/data/*.toml) $(wildcard fmus/native/*.py) $(wildcard fmus/native/src/*)
 PYTEST_ARGS ?=
 
 .PHONY: setup fmus demo demo-clipper test test-fast clean
