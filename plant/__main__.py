@@ -25,4 +25,13 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # leave without interpreter teardown, as `berth` does (berth/cli.py): a pythonfmu plant loaded here must
+    # not get the chance to crash at exit after the run's work is done
+    import logging
+    import os
+
+    code = main()
+    logging.shutdown()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

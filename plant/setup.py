@@ -74,7 +74,7 @@ def check_interface(sc, path: Path) -> PlantInterface:
         itf = resolve_interface(md, vessel_commands=load_vessel(sc.vessel.model).commands, inputs=sc.vessel.inputs,
                                 outputs=sc.vessel.outputs, ports=sc.vessel.ports,
                                 where=f"FMU {path.name} (model {md.modelName!r}, FMI {md.fmiVersion})",
-                                key=f"{_src(sc)}: vessel.ports")
+                                key="vessel.ports")
     except PlantConfigError as exc:
         raise _prefixed(sc, exc) from None
     _check_against_scenario(sc, itf, f"the plant {path.name} (model {itf.model_name!r})")
@@ -86,7 +86,7 @@ def open_plant(sc, path: Path, unzip_dir: Path | None = None) -> FmuPlant:
     try:
         plant = FmuPlant(path, load_vessel(sc.vessel.model).commands, inputs=sc.vessel.inputs,
                          outputs=sc.vessel.outputs, ports=sc.vessel.ports, unzip_dir=unzip_dir,
-                         key=f"{_src(sc)}: vessel.ports")
+                         key="vessel.ports")
     except PlantConfigError as exc:
         raise _prefixed(sc, exc) from None
     where = f"the plant {path.name} (model {plant.interface.model_name!r})"
