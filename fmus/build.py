@@ -32,7 +32,8 @@ from typing import Iterable, Sequence
 __all__ = ["FMU_NAMES", "DEFAULT_NAMES", "FmuBuildError", "build_fmus", "validate", "main"]
 
 _HERE = Path(__file__).resolve().parent
-_STAMP = "resources/berth_build.txt"
+STAMP = "resources/berth_build.txt"
+"""Where in an FMU Berth keeps the hash of what it was built from."""
 _HELPERS = ("_fmu_core.py", "_fmu_vessels.py", "milliampere.py", "northern_clipper.py", "_rk4.py", "params.py")
 _BUILDER = {2: ("pythonfmu", "_fmu_base.py"), 3: ("pythonfmu3", "_fmu3_base.py")}
 """FMI major version -> (builder package, FMI adapter module)."""
@@ -118,7 +119,7 @@ def build_fmus(
         target = dest / spec.target
         target.parent.mkdir(parents=True, exist_ok=True)
         stamp = _stamp(name, spec)
-        if not force and _read_stamp(target) == stamp:
+        if not force and read_stamp(target) == stamp:
             if verbose:
                 print(f"{target}: up to date")
         else:
@@ -155,10 +156,11 @@ def _stamp(name: str, spec: _FmuSpec) -> str:
     return h.hexdigest()
 
 
-def _read_stamp(target: Path) -> str | None:
+def read_stamp(target: Path) -> str | None:
+    """The build stamp (hash of the sources) inside an FMU built by Berth, or None."""
     try:
         with zipfile.ZipFile(target) as z:
-            return z.read(_STAMP).decode()
+            return z.read(STAMP).decode()
     except (OSError, KeyError, zipfile.BadZipFile):
         return None
 
@@ -180,7 +182,7 @@ def _build_one(name: str, spec: _FmuSpec, target: Path, stamp: str) -> None:
             raise FmuBuildError(f"pythonfmu failed to build {name} (exit {proc.returncode}):\n"
                                 f"{proc.stdout}{proc.stderr}".rstrip())
         with zipfile.ZipFile(partial, "a") as z:
-            z.writestr(_STAMP, stamp)
+            z.writestr(STAMP, stamp)
         # Atomic, so a process loading the old FMU never reads a half-written file.
         tmp_target = target.with_name(f".{target.name}.{os.getpid()}.tmp")
         shutil.copyfile(partial, tmp_target)

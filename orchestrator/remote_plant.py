@@ -38,7 +38,6 @@ class _RemoteInterface:
 
     def __init__(self, commands: tuple[str, ...], local: PlantInterface | None):
         self.commands = commands
-        self._local = local
         self.description: dict = local.describe() if local is not None else {}
 
     @property

@@ -614,10 +614,7 @@ def main(opts: RunOptions) -> int:
         try:
             run.setup_plant()
         except PlantConfigError as exc:
-            run.exit_reason, run.failure = "bad_fmu", str(exc)
-            _log.error("%s", exc)
-            print(f"berth run: {exc}", flush=True)
-            code = EXIT_BAD_INPUT
+            code = _bad_plant(run, exc)
             return code
         run.log_static()
         endpoint = run.setup_bus()
@@ -628,10 +625,7 @@ def main(opts: RunOptions) -> int:
             try:
                 run.plant.start(run.supervisor)
             except PlantConfigError as exc:
-                run.exit_reason, run.failure = "bad_fmu", str(exc)
-                _log.error("%s", exc)
-                print(f"berth run: {exc}", flush=True)
-                code = EXIT_BAD_INPUT
+                code = _bad_plant(run, exc)
                 return code
         run.event("run_started", f"pace {run.pace}", participants=list(sc.roles))
         run.loop()
@@ -666,6 +660,14 @@ def main(opts: RunOptions) -> int:
         logging.getLogger().removeHandler(handler)
         handler.close()
     return code
+
+
+def _bad_plant(run: _Run, exc: PlantConfigError) -> int:
+    """A plant that cannot be used as configured: bad input (exit 2), said on the terminal and in the summary."""
+    run.exit_reason, run.failure = "bad_fmu", str(exc)
+    _log.error("%s", exc)
+    print(f"berth run: {exc}", flush=True)
+    return EXIT_BAD_INPUT
 
 
 def _finish(run: _Run, wall_start: float) -> None:

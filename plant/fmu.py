@@ -105,34 +105,65 @@ class _Backend:
     def finish(self) -> None: ...
 
 
-class _Fmi1(_Backend):
-    def instantiate(self) -> None:
-        from ctypes import byref
+def _callbacks(module, *, step_finished: bool, log: _Logger):
+    """fmpy's callback struct of FMI 1.0 (``fmpy.fmi1``) or 2.0 (``fmpy.fmi2``) with our logger; fmpy's logger
+    proxy formats the FMU's printf-style messages before they reach it."""
+    from ctypes import byref
 
-        from fmpy.fmi1 import (FMU1Slave, fmi1CallbackAllocateMemoryTYPE, fmi1CallbackFreeMemoryTYPE,
-                               fmi1CallbackFunctions, fmi1CallbackLoggerTYPE)
-        from fmpy import calloc, free
+    from fmpy import calloc, free
 
-        self.fmu = FMU1Slave(guid=self.md.guid, unzipDirectory=str(self.unzip),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.instance_name)
-        cb = fmi1CallbackFunctions()
-        cb.logger = fmi1CallbackLoggerTYPE(lambda c, inst, status, cat, msg: self.log(status, cat, msg))
-        cb.allocateMemory = fmi1CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi1CallbackFreeMemoryTYPE(free)
+    v = module.__name__.rsplit(".", 1)[-1]  # fmi1 | fmi2
+    cb = getattr(module, f"{v}CallbackFunctions")()
+    cb.logger = getattr(module, f"{v}CallbackLoggerTYPE")(lambda c, inst, status, cat, msg: log(status, cat, msg))
+    cb.allocateMemory = getattr(module, f"{v}CallbackAllocateMemoryTYPE")(calloc)
+    cb.freeMemory = getattr(module, f"{v}CallbackFreeMemoryTYPE")(free)
+    if step_finished:
         cb.stepFinished = None
-        try:
-            from fmpy.logging import addLoggerProxy
+    try:
+        from fmpy.logging import addLoggerProxy
 
-            addLoggerProxy(byref(cb))  # formats the FMU's printf-style messages
-        except Exception:  # pragma: no cover - fmpy without its logging helper
-            pass
-        self._callbacks = cb
-        self.fmu.instantiate(functions=cb)
-        # fmpy 0.3.32 declares these FMI 1.0 functions as returning a string, so any status but OK (a refused
-        # step) crashes the host when ctypes reads it: they return fmiStatus, an int
-        for fn in ("fmi1DoStep", "fmi1InitializeSlave", "fmi1CancelStep", "fmi1SetRealInputDerivatives",
-                   "fmi1GetRealOutputDerivatives", "fmi1GetStatus", "fmi1GetRealStatus", "fmi1GetIntegerStatus",
-                   "fmi1GetBooleanStatus", "fmi1GetStringStatus"):
+        addLoggerProxy(byref(cb))
+    except Exception:  # pragma: no cover - fmpy without its logging helper
+        pass
+    return cb
+
+
+class _RealBackend(_Backend):
+    """FMI 1.0 and 2.0: Real values through set/getReal, the same doStep, terminate and free."""
+
+    def _slave(self, cls):
+        return cls(guid=self.md.guid, unzipDirectory=str(self.unzip),
+                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.instance_name)
+
+    def set(self, vrs, values):
+        self.fmu.setReal(vrs, values)
+
+    def get(self, vrs):
+        return self.fmu.getReal(vrs)
+
+    def step(self, t, h):
+        self.fmu.doStep(t, h)
+
+    def finish(self):
+        self.fmu.terminate()
+        self.fmu.freeInstance()
+
+
+_FMI1_STATUS_FUNCTIONS = ("fmi1DoStep", "fmi1InitializeSlave", "fmi1CancelStep", "fmi1SetRealInputDerivatives",
+                          "fmi1GetRealOutputDerivatives", "fmi1GetStatus", "fmi1GetRealStatus",
+                          "fmi1GetIntegerStatus", "fmi1GetBooleanStatus", "fmi1GetStringStatus")
+"""fmpy 0.3.32 declares these FMI 1.0 functions as returning a string, so any status but OK (a refused step)
+crashes the host when ctypes reads it: they return fmiStatus, an int."""
+
+
+class _Fmi1(_RealBackend):
+    def instantiate(self) -> None:
+        from fmpy import fmi1
+
+        self.fmu = self._slave(fmi1.FMU1Slave)
+        self._callbacks = _callbacks(fmi1, step_finished=True, log=self.log)
+        self.fmu.instantiate(functions=self._callbacks)
+        for fn in _FMI1_STATUS_FUNCTIONS:
             f = self.fmu._functions.get(fn)
             if f is not None:
                 f.restype = ctypes.c_int
@@ -144,42 +175,14 @@ class _Fmi1(_Backend):
             self.fmu.setReal([vr for vr, _ in parameters], [v for _, v in parameters])
         self.fmu.initialize(tStart=start_time)
 
-    def set(self, vrs, values):
-        self.fmu.setReal(vrs, values)
 
-    def get(self, vrs):
-        return self.fmu.getReal(vrs)
-
-    def step(self, t, h):
-        self.fmu.doStep(t, h)
-
-    def finish(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-
-
-class _Fmi2(_Backend):
+class _Fmi2(_RealBackend):
     def instantiate(self) -> None:
-        from ctypes import byref
+        from fmpy import fmi2
 
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy import calloc, free
-
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self.unzip),
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.instance_name)
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, status, cat, msg: self.log(status, cat, msg))
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(cb))
-        except Exception:  # pragma: no cover
-            pass
-        self._callbacks = cb
-        self.fmu.instantiate(callbacks=cb)
+        self.fmu = self._slave(fmi2.FMU2Slave)
+        self._callbacks = _callbacks(fmi2, step_finished=False, log=self.log)
+        self.fmu.instantiate(callbacks=self._callbacks)
 
     def start(self, start_time, parameters):
         self.fmu.setupExperiment(None, start_time)
@@ -187,19 +190,6 @@ class _Fmi2(_Backend):
         if parameters:
             self.fmu.setReal([vr for vr, _ in parameters], [v for _, v in parameters])
         self.fmu.exitInitializationMode()
-
-    def set(self, vrs, values):
-        self.fmu.setReal(vrs, values)
-
-    def get(self, vrs):
-        return self.fmu.getReal(vrs)
-
-    def step(self, t, h):
-        self.fmu.doStep(t, h)
-
-    def finish(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
 
 
 class _Fmi3(_Backend):

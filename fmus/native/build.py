@@ -39,6 +39,7 @@ from xml.sax.saxutils import quoteattr
 
 from .. import params as _params
 from .._fmu_core import DEFAULT_EXPERIMENT, UNITS
+from ..build import STAMP, read_stamp
 
 __all__ = [
     "FMU_NAMES",
@@ -52,7 +53,6 @@ __all__ = [
 
 _HERE = Path(__file__).resolve().parent
 _SRC = _HERE / "src"
-_STAMP = "resources/berth_build.txt"
 _CORE_SOURCES = ("berth_fmu.h", "berth_core.c")
 _LAYER = {1: "fmi1.c", 2: "fmi2.c", 3: "fmi3.c"}
 _PLATFORM_DIR = {1: "linux64", 2: "linux64", 3: "x86_64-linux"}
@@ -394,14 +394,6 @@ def _check_platform() -> None:
         raise NativeBuildError(f"native FMUs are built for linux x86_64 only, not {sys.platform} {platform.machine()}")
 
 
-def _read_stamp(target: Path) -> str | None:
-    try:
-        with zipfile.ZipFile(target) as z:
-            return z.read(_STAMP).decode()
-    except (OSError, KeyError, zipfile.BadZipFile):
-        return None
-
-
 def build_native_fmu(
     vessel: str,
     fmi_version: int,
@@ -451,7 +443,7 @@ def build_native_fmu(
     guid = "{" + str(uuid.UUID(stamp[:32])) + "}"
 
     dest_path = Path(dest_path)
-    if not force and _read_stamp(dest_path) == stamp:
+    if not force and read_stamp(dest_path) == stamp:
         return dest_path
 
     generated = {"berth_config.h": _config_h(spec, model_name, guid, n_variables), "berth_variables.c": variables_c}
@@ -490,7 +482,7 @@ def build_native_fmu(
                 z.write(src / f, f"sources/{f}")
             if fmi_version == 3:
                 z.writestr("sources/buildDescription.xml", _build_description3(model_name, all_sources))
-            z.writestr(_STAMP, stamp)
+            z.writestr(STAMP, stamp)
         dest_path.parent.mkdir(parents=True, exist_ok=True)
         # Atomic, so a process loading the old FMU never reads a half-written file.
         tmp_target = dest_path.with_name(f".{dest_path.name}.{os.getpid()}.tmp")

@@ -25,3 +25,25 @@ def fmu_dir(built_fmus) -> Path:
     d = built_fmus["MilliAmpere"].parent
     build_native_fmus(d)
     return d
+
+
+@pytest.fixture
+def open_plant(tmp_path):
+    """``open_plant(path, start=True, **parameters)``: a started ``_fmu_driver.Plant``, closed after the test."""
+    from fmpy.fmi1 import FMICallException
+
+    from _fmu_driver import Plant
+
+    plants = []
+
+    def _open(path, start=True, **parameters):
+        plant = Plant(path, tmp_path / f"fmu{len(plants)}", name=f"plant{len(plants)}")
+        plants.append(plant)
+        return plant.start(**parameters) if start else plant
+
+    yield _open
+    for plant in plants:
+        try:
+            plant.close()
+        except FMICallException:
+            pass

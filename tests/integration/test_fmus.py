@@ -8,13 +8,14 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
 
 from fmus.build import DEFAULT_NAMES, FMU_NAMES, build_fmus, validate
 from fmus.fmu_milliampere import ALT_NAMES
 from fmus.milliampere import MilliAmpereModel
 from fmus.northern_clipper import NorthernClipperModel
 from fmus.params import load_vessel
+
+from _fmu_driver import Plant
 
 pytestmark = pytest.mark.integration
 
@@ -24,56 +25,6 @@ NC_INPUTS = ("f1", "f2", "f3", "alpha1", "alpha2")
 POSE_VEL = ("x", "y", "psi", "u", "v", "r")
 NC_OUTPUTS = POSE_VEL + ("alpha1_actual", "alpha2_actual")
 COMMON_PARAMETERS = ("current_speed", "current_direction", "h_int")
-
-
-class Plant:
-    """One FMU instance driven through fmpy's low-level API, addressed by variable name."""
-
-    def __init__(self, path, unzipdir, name="plant"):
-        md = fmpy.read_model_description(path)
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        fmpy.extract(path, unzipdir=unzipdir)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipdir),
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate()
-        self.t = 0.0
-
-    def start(self, **parameters):
-        self.set(**parameters)
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-        return self
-
-    def set(self, **values):
-        if values:
-            self.fmu.setReal([self.vr[n] for n in values], list(values.values()))
-
-    def get(self, names):
-        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
-
-    def step(self, inputs: dict[str, float], dt: float = DT):
-        self.set(**inputs)
-        self.fmu.doStep(currentCommunicationPoint=self.t, communicationStepSize=dt)
-        self.t += dt
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-
-
-@pytest.fixture
-def open_plant(tmp_path):
-    plants = []
-
-    def _open(path, **parameters):
-        plant = Plant(path, tmp_path / f"fmu{len(plants)}", name=f"plant{len(plants)}")
-        plants.append(plant)
-        return plant.start(**parameters)
-
-    yield _open
-    for plant in plants:
-        plant.close()
 
 
 def ma_command(k: int) -> list[float]:

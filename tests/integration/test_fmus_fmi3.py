@@ -7,8 +7,6 @@ import fmpy
 import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave
 
 from fmus.build import build_fmus, validate
 
@@ -29,62 +27,6 @@ def fmi3_fmus(built_fmus) -> dict[str, dict[int, object]]:
     """Model name -> {2: FMI 2.0 path, 3: FMI 3.0 path}, in the session's FMU folder."""
     fmi3 = build_fmus(built_fmus["MilliAmpere"].parent, ["MilliAmpere3", "NorthernClipper3"])
     return {name: {2: built_fmus[name], 3: fmi3[f"{name}3"]} for name in VESSELS}
-
-
-class Plant:
-    """One FMI 2.0 or 3.0 co-simulation instance through fmpy's low-level API, addressed by variable name."""
-
-    def __init__(self, path, unzipdir, name="plant"):
-        md = fmpy.read_model_description(path)
-        self.version = int(md.fmiVersion[0])
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        fmpy.extract(path, unzipdir=unzipdir)
-        cls = FMU2Slave if self.version == 2 else FMU3Slave
-        token = md.guid if self.version == 2 else md.instantiationToken
-        self.fmu = cls(guid=token, unzipDirectory=str(unzipdir), modelIdentifier=md.coSimulation.modelIdentifier,
-                       instanceName=name)
-        self.fmu.instantiate()
-        self.t = 0.0
-
-    def start(self, **parameters):
-        if self.version == 2:
-            self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.set(**parameters)
-        self.fmu.exitInitializationMode()
-        return self
-
-    def set(self, **values):
-        if values:
-            vrs, vals = [self.vr[n] for n in values], [float(v) for v in values.values()]
-            (self.fmu.setReal if self.version == 2 else self.fmu.setFloat64)(vrs, vals)
-
-    def get(self, names):
-        vrs = [self.vr[n] for n in names]
-        return np.array((self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)(vrs))
-
-    def step(self, inputs, dt=DT):
-        self.set(**inputs)
-        self.fmu.doStep(self.t, dt)
-        self.t += dt
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-
-
-@pytest.fixture
-def open_plant(tmp_path):
-    plants = []
-
-    def _open(path, **parameters):
-        plant = Plant(path, tmp_path / f"fmu{len(plants)}", name=f"plant{len(plants)}")
-        plants.append(plant)
-        return plant.start(**parameters)
-
-    yield _open
-    for plant in plants:
-        plant.close()
 
 
 @pytest.mark.parametrize("name", list(VESSELS))

@@ -12,7 +12,6 @@ from fmus.build import build_fmus, validate
 from fmus.milliampere import MilliAmpereModel
 from fmus.params import load_vessel
 from test_fmus import MA_INPUTS, POSE_VEL, ma_command
-from test_fmus_fmi3 import Plant
 from tests.plants.pythonfmu_plants import DEG, KNOT, PLANT_KINDS, START_POSE_NOINIT, UNIT_DEFINITIONS, build_plant
 
 pytestmark = pytest.mark.integration
@@ -31,20 +30,6 @@ def fmus(tmp_path_factory) -> dict[str, object]:
     paths = {kind: build_plant(kind, dest / "plants") for kind in PLANT_KINDS}
     paths["berth"] = build_fmus(dest / "berth", ["MilliAmpere"])["MilliAmpere"]
     return paths
-
-
-@pytest.fixture
-def open_plant(tmp_path):
-    plants = []
-
-    def _open(path, **parameters):
-        plant = Plant(path, tmp_path / f"fmu{len(plants)}", name=f"plant{len(plants)}")
-        plants.append(plant)
-        return plant.start(**parameters)
-
-    yield _open
-    for plant in plants:
-        plant.close()
 
 
 def gentle_command(k: int) -> list[float]:

@@ -2,7 +2,6 @@
 trajectories, complete FMU state, a plain C host without Python, and the FMI 1.0 foreign-shaped plant."""
 from __future__ import annotations
 
-import ctypes
 import math
 import os
 import re
@@ -14,9 +13,8 @@ from pathlib import Path
 import fmpy
 import numpy as np
 import pytest
-from fmpy.fmi1 import FMICallException, FMU1Slave
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave
 
 from fmus.build import build_fmus, validate
 from fmus.native.build import NativeBuildError, build_native_fmu, build_native_fmus
@@ -35,9 +33,6 @@ VESSELS = {
 }
 CURRENT = {"MilliAmpere": dict(current_speed=0.3, current_direction=2.0),
            "NorthernClipper": dict(current_speed=0.4, current_direction=-1.0)}
-FMI1_STATUS_FUNCTIONS = ("fmi1InitializeSlave", "fmi1SetRealInputDerivatives", "fmi1GetRealOutputDerivatives",
-                         "fmi1CancelStep", "fmi1DoStep", "fmi1GetStatus", "fmi1GetRealStatus", "fmi1GetIntegerStatus",
-                         "fmi1GetBooleanStatus", "fmi1GetStringStatus")
 HOST_SOURCE = Path(__file__).resolve().parents[2] / "fmus" / "native" / "host_test.c"
 
 
@@ -61,72 +56,6 @@ def nc_command(k: int) -> list[float]:
 COMMANDS = {"MilliAmpere": ma_command, "NorthernClipper": nc_command}
 
 
-class Plant:
-    """One FMI 1.0, 2.0 or 3.0 co-simulation instance through fmpy's low-level API, addressed by name."""
-
-    def __init__(self, path, unzipdir, name="plant"):
-        md = fmpy.read_model_description(path)
-        self.md = md
-        self.version = int(md.fmiVersion[0])
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        fmpy.extract(path, unzipdir=unzipdir)
-        kwargs = dict(guid=md.guid, unzipDirectory=str(unzipdir), instanceName=name)
-        if self.version == 1:
-            self.fmu = FMU1Slave(modelIdentifier=md.coSimulation.modelIdentifier, **kwargs)
-            # fmpy 0.3.32 declares these as returning a string: a non-OK status becomes a pointer that ctypes
-            # dereferences (segfault), and errors are never raised. They return fmiStatus.
-            for fname in FMI1_STATUS_FUNCTIONS:
-                self.fmu._functions[fname].restype = ctypes.c_int
-        elif self.version == 2:
-            self.fmu = FMU2Slave(modelIdentifier=md.coSimulation.modelIdentifier, **kwargs)
-        else:
-            kwargs["guid"] = md.instantiationToken
-            self.fmu = FMU3Slave(modelIdentifier=md.coSimulation.modelIdentifier, **kwargs)
-        self.fmu.instantiate()
-        self.t = 0.0
-
-    def start(self, **parameters):
-        self.set(**parameters)
-        if self.version == 1:
-            self.fmu.initialize(tStart=0.0)
-        else:
-            if self.version == 2:
-                self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-            self.fmu.exitInitializationMode()
-        return self
-
-    def set(self, **values):
-        if values:
-            vrs, vals = [self.vr[n] for n in values], [float(v) for v in values.values()]
-            (self.fmu.setFloat64 if self.version == 3 else self.fmu.setReal)(vrs, vals)
-
-    def get(self, names):
-        vrs = [self.vr[n] for n in names]
-        return np.array((self.fmu.getFloat64 if self.version == 3 else self.fmu.getReal)(vrs))
-
-    def step(self, inputs, dt=DT):
-        self.set(**inputs)
-        self.fmu.doStep(self.t, dt)
-        self.t += dt
-
-    def get_state(self):
-        return self.fmu.getFMUState() if self.version == 3 else self.fmu.getFMUstate()
-
-    def set_state(self, state):
-        (self.fmu.setFMUState if self.version == 3 else self.fmu.setFMUstate)(state)
-
-    def serialize(self, state) -> bytes:
-        return bytes((self.fmu.serializeFMUState if self.version == 3 else self.fmu.serializeFMUstate)(state))
-
-    def deserialize(self, blob: bytes):
-        return (self.fmu.deserializeFMUState if self.version == 3 else self.fmu.deSerializeFMUstate)(blob)
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-
-
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
     """native/<name>, native3/<name> (FMI 2, 3), ref/<name> (pythonfmu FMI 2) and Ferry1 (FMI 1.0) -> path."""
@@ -135,23 +64,6 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     built.update({f"ref/{n}": p for n, p in build_fmus(root / "ref", ["MilliAmpere", "NorthernClipper"]).items()})
     built["Ferry1"] = build_fmi1_plant(root / "plants")
     return built
-
-
-@pytest.fixture
-def open_plant(tmp_path):
-    plants = []
-
-    def _open(path, start=True, **parameters):
-        plant = Plant(path, tmp_path / f"fmu{len(plants)}", name=f"plant{len(plants)}")
-        plants.append(plant)
-        return plant.start(**parameters) if start else plant
-
-    yield _open
-    for plant in plants:
-        try:
-            plant.close()
-        except FMICallException:
-            pass
 
 
 @pytest.mark.parametrize("key", ["native/MilliAmpere", "native/NorthernClipper", "native3/MilliAmpere",
