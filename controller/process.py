@@ -19,6 +19,7 @@ so the run does not depend on how long a solve takes. In realtime it acts on the
 from __future__ import annotations
 
 import logging
+import math
 import queue
 from dataclasses import dataclass, replace
 
@@ -32,6 +33,7 @@ from messages.recording import ENTITY
 from messages.types import Plan, PlanAck, ThrusterCommand, VesselState
 
 from .allocation import TauAllocator
+from .errors import ControllerError
 from .dp import DPController, control_model, default_gains
 from .observer import PassiveObserver, observer_gains
 from .reference import PoseReference, TrajectoryReference
@@ -82,7 +84,6 @@ class ControllerLoop:
                                    float(c.get("observer_bias_time_s", 1000.0)))
             self.observer = PassiveObserver(model.inertia, model.linear_damping(), gains, self.dt)
         self._estimate: VesselState | None = None
-        self._feedback_warned = False
         self._synced = False
         self.planned = "planner" in sc.roles
         self.open_loop = sc.control.mode == "open_loop"
@@ -180,7 +181,7 @@ class ControllerLoop:
         """Body-frame tau commands as the plant takes them (tau_ned: rotated into NED with the measured heading)."""
         if self.inputs != "tau_ned":
             return values
-        c, s = np.cos(psi), np.sin(psi)
+        c, s = math.cos(psi), math.sin(psi)
         X, Y = values["X"], values["Y"]
         return {"F_north": float(c * X - s * Y), "F_east": float(s * X + c * Y), "N": values["N"]}
 
@@ -197,7 +198,7 @@ class ControllerLoop:
             est = self.estimate(st)
             st = est if est is not None else st
         if st.nu is None:
-            raise ValueError("the plant reports no velocity and no observer runs: set control.observer = 'passive'")
+            raise ControllerError("the plant reports no velocity and no observer runs: set control.observer = 'passive'")
         if not self._synced:
             self._sync_actuators(st)
         if self.reference is None:
