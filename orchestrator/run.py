@@ -22,6 +22,7 @@ import logging
 import math
 import os
 import platform
+import signal
 import queue
 import socket
 import threading
@@ -46,8 +47,10 @@ from messages.world import obstacle_polygon_at
 
 from plant.errors import PlantConfigError, PlantError
 from plant.fmu import FmuPlant
+from plant.interface import command_roles
 from plant.setup import check_interface, open_plant, plant_path
 
+from . import SUPERVISED_ENV
 from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantLost
 from .remote_plant import RemotePlant
 from .metrics import DockMonitor, body_velocity, clearance, hull_vertices, percentiles
@@ -136,6 +139,80 @@ class _Series:
         self.nu.append(tuple(nu))
 
 
+RECORDED = ".orchestrator-recorded"
+"""In parts/: how many samples the orchestrator's recording segments hold."""
+POSTMORTEM = "postmortem.json"
+"""Written by the plant guard before it kills a hung orchestrator; read by the launcher."""
+
+
+class _Journal:
+    """The trajectory and the events written as the run goes (one flushed line each), so that the launcher can
+    write the summary of a run whose orchestrator died (a segfault in an in-process FMU)."""
+
+    def __init__(self, out_dir: Path, command_names, keep: bool = False):
+        self.traj_path = out_dir / "trajectory.csv"
+        self.command_names = tuple(command_names)
+        self._traj = None
+        self._events = None if keep else open(out_dir / "events.jsonl", "w")
+        """keep: the launcher's post-mortem reads the journal of a dead orchestrator and writes no new one."""
+
+    def row(self, s: _Series, i: int) -> None:
+        if self._traj is None:
+            self._traj = open(self.traj_path, "w")
+            self._traj.write(",".join(["t", "x", "y", "psi", "u", "v", "r", *self.command_names]) + "\n")
+        self._traj.write(_csv_row(s, i))
+        self._traj.flush()
+
+    def recorded(self, steps: int) -> None:
+        """The first ``steps`` samples are in the recording's segments (for the post-mortem)."""
+        if self._events is not None:
+            (self.traj_path.parent / "parts" / RECORDED).write_text(str(steps))
+
+    def event(self, ev: dict) -> None:
+        if self._events is not None:
+            self._events.write(json.dumps(ev) + "\n")
+            self._events.flush()
+
+    def close(self) -> None:
+        for fh in (self._traj, self._events):
+            if fh is not None:
+                fh.close()
+        self._traj = self._events = None
+
+
+class _PlantGuard:
+    """Watchdog of an in-process plant: if one FMI call does not return within ``timeout_s`` (a hang in
+    doStep), write the post-mortem marker and kill this process; the launcher then ends the run like a lost
+    plant participant. Armed only under the launcher (SUPERVISED_ENV), which writes the summary."""
+
+    def __init__(self, out_dir: Path, timeout_s: float):
+        self.out_dir, self.timeout_s = out_dir, timeout_s
+        self._since: float | None = None
+        self._step = 0
+        threading.Thread(target=self._watch, name="plant-guard", daemon=True).start()
+
+    def enter(self, step: int) -> None:
+        self._step = step
+        self._since = time.monotonic()
+
+    def leave(self) -> None:
+        self._since = None
+
+    def _watch(self) -> None:
+        while True:
+            time.sleep(0.1)
+            since = self._since
+            if since is not None and time.monotonic() - since > self.timeout_s:
+                marker = {"kind": "plant_lost", "step": self._step,
+                          "message": f"the in-process plant FMU did not return within {self.timeout_s:g} s "
+                                     f"(run.step_timeout_s) at step {self._step}: is it hanging in doStep? "
+                                     "(--plant process runs it behind the participant watchdog)"}
+                (self.out_dir / POSTMORTEM).write_text(json.dumps(marker))
+                _log.error("%s", marker["message"])
+                logging.shutdown()
+                os.kill(os.getpid(), signal.SIGKILL)
+
+
 def _setup_logging(out_dir: Path) -> logging.Handler:
     fh = logging.FileHandler(out_dir / "run.log")
     fh.setFormatter(logging.Formatter("%(asctime)s orchestrator %(levelname)s %(name)s: %(message)s"))
@@ -150,7 +227,7 @@ def _setup_logging(out_dir: Path) -> logging.Handler:
 
 
 class _Run:
-    def __init__(self, sc: Scenario, opts: RunOptions, run_id: str, out_dir: Path):
+    def __init__(self, sc: Scenario, opts: RunOptions, run_id: str, out_dir: Path, postmortem: bool = False):
         self.sc, self.opts, self.run_id, self.out = sc, opts, run_id, out_dir
         self.pace = opts.pace or sc.run.pace
         self.factor = opts.realtime_factor or sc.run.realtime_factor
@@ -166,7 +243,12 @@ class _Run:
         self.reached_at: float | None = None
         self.parts = out_dir / "parts"
         self.parts.mkdir(parents=True, exist_ok=True)
-        self.recorder = Recorder(run_id, "orchestrator", file_sink(self.parts, "orchestrator"))
+        role = "postmortem" if postmortem else "orchestrator"
+        self.recorder = Recorder(run_id, role, file_sink(self.parts, role))
+        self.commands = command_roles(self.params.commands, sc.vessel.inputs)
+        """The plant's input roles, in order (as every plant of this scenario resolves them)."""
+        self.journal = _Journal(out_dir, self.commands, keep=postmortem)
+        self.guard: _PlantGuard | None = None
         self.plant: FmuPlant | None = None
         self.bus: Bus | None = None
         self.supervisor: Supervisor | None = None
@@ -197,6 +279,7 @@ class _Run:
     def _record_event(self, ev: Event) -> None:
         self.events.append({"step": ev.step, "t": ev.t, "kind": ev.kind, "source": ev.source,
                             "message": ev.message, **({"data": ev.data} if ev.data else {})})
+        self.journal.event(self.events[-1])
         self.recorder.set_time(ev.t)
         self.recorder.log(ENTITY.events, rr.TextLog(f"[{ev.source}] {ev.kind}: {ev.message}",
                                                     level="WARN" if ev.kind.endswith(("lost", "stalled", "error", "failed")) else "INFO"))
@@ -219,6 +302,8 @@ class _Run:
             _log.info("plant %s: in its own process (berth plant)", path)
         if sc.vessel.outputs == "eta" and (itf is None or not itf.has_velocity):
             self.nu_source = "finite_difference"
+        if sc.plant_in_process and os.environ.get(SUPERVISED_ENV) == "1":
+            self.guard = _PlantGuard(self.out, sc.run.step_timeout_s)
 
     def setup_bus(self) -> str:
         listen = self.opts.listen or free_tcp_endpoint()
@@ -319,6 +404,7 @@ class _Run:
         self.recorder.log(f"{ENTITY.track}/{lo:07d}", rr.LineStrips2D([track], colors=[[120, 120, 120]]))
         s.sent = hi
         self.recorder.flush(t[-1])
+        self.journal.recorded(hi)
 
     def wait_command(self, st: VesselState) -> ThrusterCommand:
         """Lockstep: block until command ``st.step`` arrives; resend the state while waiting."""
@@ -390,7 +476,11 @@ class _Run:
         max_steps = self.sc.max_steps if self.opts.max_time_s is None else int(self.opts.max_time_s / h + 1e-9)
         while True:
             t_step0 = time.perf_counter()
+            if self.guard is not None:
+                self.guard.enter(self.k)
             st, nu_true = self.read_state()
+            if self.guard is not None:
+                self.guard.leave()
             t_fmu = time.perf_counter() - t_step0
             self.record_state(st, nu_true)
             if monitor.update(st.t, st.eta, nu_true):
@@ -424,9 +514,14 @@ class _Run:
                 elif time.monotonic() - last_cmd_wall > sc.run.step_timeout_s:
                     raise ParticipantStalled("controller", f"no command for {sc.run.step_timeout_s:.0f} s (realtime)")
             self.series.u.append(u)
+            self.journal.row(self.series, self.k)
             t1 = time.perf_counter()
+            if self.guard is not None:
+                self.guard.enter(self.k)
             self.plant.set_inputs(u)
             self.plant.do_step(self.k * h, h)
+            if self.guard is not None:
+                self.guard.leave()
             t_fmu += time.perf_counter() - t1
             self.k += 1
             self.overheads.append(time.perf_counter() - t_step0 - t_fmu)
@@ -565,14 +660,38 @@ class _Run:
         }
 
 
+def _csv_row(s: _Series, i: int, n_commands: int = 0) -> str:
+    u = s.u[i] if i < len(s.u) else [""] * n_commands
+    return (",".join(repr(float(x)) for x in (s.t[i], *s.eta[i], *s.nu[i])) + ","
+            + ",".join("" if v == "" else repr(float(v)) for v in u) + "\n")
+
+
 def write_trajectory(path: Path, s: _Series, command_names) -> None:
     """The simulated trajectory as CSV: t, eta, nu, and the command applied from each sample on."""
     with open(path, "w") as fh:
         fh.write(",".join(["t", "x", "y", "psi", "u", "v", "r", *command_names]) + "\n")
-        for i, t in enumerate(s.t):
-            u = s.u[i] if i < len(s.u) else [""] * len(command_names)
-            fh.write(",".join(repr(float(x)) for x in (t, *s.eta[i], *s.nu[i])) + ","
-                     + ",".join("" if v == "" else repr(float(v)) for v in u) + "\n")
+        for i in range(len(s.t)):
+            fh.write(_csv_row(s, i, len(command_names)))
+
+
+def read_trajectory(path: Path, s: _Series) -> None:
+    """Fill ``s`` from a (possibly cut-off) trajectory.csv: every complete row."""
+    with open(path) as fh:
+        header = fh.readline().rstrip("\n").split(",")
+        for line in fh:
+            if not line.endswith("\n"):
+                break
+            cells = line.rstrip("\n").split(",")
+            if len(cells) != len(header):
+                break
+            try:
+                vals = [float(c) for c in cells[:7]]
+                u = [float(c) for c in cells[7:]] if all(cells[7:]) else None
+            except ValueError:
+                break
+            s.add(vals[0], vals[1:4], vals[4:7])
+            if u is not None:
+                s.u.append(u)
 
 
 def _closed(pts) -> np.ndarray:
@@ -581,30 +700,36 @@ def _closed(pts) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
+def prepare(opts: RunOptions) -> tuple[Scenario, str, Path]:
+    """The scenario with the command line's overrides, the run id and the run directory; raises ScenarioError
+    or ValueError for bad input."""
+    sc = load_scenario(opts.scenario)
+    overrides = {}
+    if opts.method:
+        overrides["planner"] = {"method": opts.method}
+    if opts.dynamic_obstacles:
+        overrides.setdefault("planner", {})["dynamic_obstacles"] = opts.dynamic_obstacles
+    if opts.pace:
+        overrides.setdefault("run", {})["pace"] = opts.pace
+    if opts.plant:
+        overrides.setdefault("run", {})["plant"] = opts.plant
+    if opts.fmu:  # in the scenario, so a plant participant opens the same FMU
+        overrides["vessel"] = {"fmu": str(Path(opts.fmu).resolve())}
+    if overrides:
+        sc = with_overrides(sc, **overrides)
+    run_id = validate_run_id(opts.run_id or f"{sc.name[:40]}-{uuid.uuid4().hex[:8]}")
+    return sc, run_id, Path(opts.out_dir or Path("runs") / run_id)
+
+
 def main(opts: RunOptions) -> int:
     """Run one scenario; returns the exit code (see the module docstring)."""
     wall_start = time.monotonic()
     try:
-        sc = load_scenario(opts.scenario)
-        overrides = {}
-        if opts.method:
-            overrides["planner"] = {"method": opts.method}
-        if opts.dynamic_obstacles:
-            overrides.setdefault("planner", {})["dynamic_obstacles"] = opts.dynamic_obstacles
-        if opts.pace:
-            overrides.setdefault("run", {})["pace"] = opts.pace
-        if opts.plant:
-            overrides.setdefault("run", {})["plant"] = opts.plant
-        if opts.fmu:  # in the scenario, so a plant participant opens the same FMU
-            overrides["vessel"] = {"fmu": str(Path(opts.fmu).resolve())}
-        if overrides:
-            sc = with_overrides(sc, **overrides)
-        run_id = validate_run_id(opts.run_id or f"{sc.name[:40]}-{uuid.uuid4().hex[:8]}")
+        sc, run_id, out_dir = prepare(opts)
     except (ScenarioError, ValueError) as exc:
         _log.error("%s", exc)
         print(f"berth run: {exc}", flush=True)
         return EXIT_BAD_INPUT
-    out_dir = Path(opts.out_dir or Path("runs") / run_id)
     out_dir.mkdir(parents=True, exist_ok=True)
     handler = _setup_logging(out_dir)
     run = _Run(sc, opts, run_id, out_dir)
@@ -662,6 +787,59 @@ def main(opts: RunOptions) -> int:
     return code
 
 
+def postmortem(opts: RunOptions, run_id: str, out_dir: Path, returncode: int) -> int:
+    """The launcher's end of a run whose orchestrator process died (a segfault in an in-process plant FMU, or
+    the plant guard's kill of a hung one): the summary, trajectory and recording from what the orchestrator
+    journaled as it went (trajectory.csv and events.jsonl, one flushed line each; the recording segments in
+    parts/). Returns EXIT_FAILURE."""
+    wall_start = time.monotonic()
+    sc, _, _ = prepare(replace(opts, run_id=run_id, out_dir=out_dir))
+    handler = _setup_logging(out_dir)
+    try:
+        run = _Run(sc, opts, run_id, out_dir, postmortem=True)
+        try:
+            with open(out_dir / "events.jsonl") as fh:
+                run.events = [json.loads(line) for line in fh if line.endswith("\n")]
+        except (OSError, ValueError):
+            pass
+        if (out_dir / "trajectory.csv").is_file():
+            read_trajectory(out_dir / "trajectory.csv", run.series)
+        try:  # what the dead orchestrator's segments already hold; the rest is recorded from the journal
+            run.series.sent = min(int((out_dir / "parts" / RECORDED).read_text()), len(run.series.t))
+        except (OSError, ValueError):
+            run.series.sent = 0
+        if run.series.sent == 0:
+            run.log_static()
+        run.k = max(len(run.series.t) - 1, 0)
+        try:
+            marker = json.loads((out_dir / POSTMORTEM).read_text())
+        except (OSError, ValueError):
+            marker = {}
+        if marker:
+            kind, message = marker["kind"], marker["message"]
+        else:
+            try:
+                name = signal.Signals(-returncode).name if returncode < 0 else f"exit code {returncode}"
+            except ValueError:
+                name = f"signal {-returncode}"
+            message = f"the orchestrator process died ({name}) at step {run.k}"
+            if sc.plant_in_process:
+                kind = "plant_lost"
+                message += ("; the plant FMU runs in it (run.plant = in_process), the likely cause: --plant process "
+                            "runs it behind the participant watchdog")
+            else:
+                kind = "internal_error"
+        run.exit_reason, run.failure = kind, message
+        run.event(kind, message, publish=False)
+        run.event("run_end", kind, publish=False)
+        _finish(run, wall_start)
+        print(f"berth run: {message}", flush=True)
+    finally:
+        logging.getLogger().removeHandler(handler)
+        handler.close()
+    return EXIT_FAILURE
+
+
 def _bad_plant(run: _Run, exc: PlantConfigError) -> int:
     """A plant that cannot be used as configured: bad input (exit 2), said on the terminal and in the summary."""
     run.exit_reason, run.failure = "bad_fmu", str(exc)
@@ -709,8 +887,8 @@ def _finish(run: _Run, wall_start: float) -> None:
     if run.bus is not None:
         run.bus.close()
     try:
-        write_trajectory(run.out / "trajectory.csv", run.series,
-                         run.plant.interface.commands if run.plant else run.params.commands)
+        run.journal.close()
+        write_trajectory(run.out / "trajectory.csv", run.series, run.commands)
     except Exception:
         _log.exception("could not write the trajectory")
     (run.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -250,3 +250,23 @@ def test_relative_run_directory_works_like_make_demo(fmu_dir, tmp_path):
     s = summary(tmp_path / "runs" / "rel")
     assert s["steps"] == 20 and s["exit_reason"] == "time_limit"
     assert (tmp_path / "runs" / "rel" / "recording.rrd").is_file()
+
+
+@pytest.mark.slow
+def test_sigterm_ends_the_run_as_interrupted_with_everything_written(fmu_dir, tmp_path):
+    """`kill`, `timeout` or a cancelled CI job: the launcher turns SIGTERM into one interrupt of the run."""
+    out = tmp_path / "run"
+    proc = berth_popen("run", _long_scenario(tmp_path), "--out", out, fmu_dir=fmu_dir, log=tmp_path / "o.log")
+    try:
+        wait_for_text(out / "run.log", "run_started")
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)
+        rc = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert rc == 3
+    s = summary(out)
+    assert s["exit_reason"] == "interrupted" and s["steps"] > 0
+    assert len(trajectory(out)) == s["steps"] + 1
+    assert "/world/vessel/hull" in read_recording(out / "recording.rrd")
