@@ -6,7 +6,8 @@ run in interleaved rounds (``--round`` steps of each in turn, ``--rounds`` times
 them alike, and the table gives the median (and the 10th percentile) per step in microseconds and the ratio
 pythonfmu / native. Varying commands that saturate the thrusters, with a current. Nothing here asserts a time.
 
-Two hosts, two tables: fmpy's ``setReal``/``doStep``/``getReal`` methods (which build ctypes arrays on every
+Three hosts, three tables: Berth's own plant layer (``plant.fmu.FmuPlant``: ``set_inputs`` + ``do_step`` +
+``outputs``, what the orchestrator and the plant participant call), fmpy's ``setReal``/``doStep``/``getReal`` methods (which build ctypes arrays on every
 call: ~15 µs of the native step is that), and fmpy's ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` functions
 (the same checked calls) with the value-reference and value arrays built once, as a tuned host does. The C
 doStep itself costs ~2.4 µs (10 RK4 substeps of 0.01 s).
@@ -123,6 +124,37 @@ class _Plant:
         self.fmu.freeInstance()
 
 
+class _BerthPlant:
+    """One FMU through Berth's plant layer, as the orchestrator steps it."""
+
+    def __init__(self, path: Path, unzipdir: Path, vessel: str):
+        from fmus.params import load_vessel
+        from plant.fmu import FmuPlant
+
+        name = {"MilliAmpere": "milliampere", "NorthernClipper": "northern_clipper"}[vessel]
+        self.plant = FmuPlant(path, load_vessel(name).commands, unzip_dir=unzipdir)
+        self.plant.setup({"u0": 0.5, "current_speed": 0.3, "current_direction": 2.0})
+        self.vessel, self.t, self.k = vessel, 0.0, 0
+
+    def run(self, steps: int, prebuilt: bool = False) -> list[float]:
+        out = []
+        clock = time.perf_counter_ns
+        plant = self.plant
+        for _ in range(steps):
+            cmd = _command(self.vessel, self.k)
+            t0 = clock()
+            plant.set_inputs(cmd)
+            plant.do_step(self.t, DT)
+            plant.outputs()
+            out.append((clock() - t0) * 1e-9)
+            self.t += DT
+            self.k += 1
+        return out
+
+    def close(self) -> None:
+        self.plant.close()
+
+
 @dataclass(frozen=True)
 class Timing:
     vessel: str
@@ -133,10 +165,12 @@ class Timing:
 
 
 def measure(paths: dict[tuple[str, str], Path], workdir: Path, rounds: int = 12, round_steps: int = 250,
-            prebuilt: bool = False) -> list[Timing]:
-    """Per-step timings of the FMUs ``(vessel, kind) -> path``, in interleaved rounds (see ``_Plant.run``)."""
+            prebuilt: bool = False, berth: bool = False) -> list[Timing]:
+    """Per-step timings of the FMUs ``(vessel, kind) -> path``, in interleaved rounds (see ``_Plant.run``);
+    ``berth``: through Berth's plant layer instead of fmpy directly."""
     # Plain folder names: pythonfmu does not decode a percent-escaped resource URI.
-    plants = {key: _Plant(path, workdir / f"plant{i}", key[0]) for i, (key, path) in enumerate(paths.items())}
+    cls = _BerthPlant if berth else _Plant
+    plants = {key: cls(path, workdir / f"plant{i}", key[0]) for i, (key, path) in enumerate(paths.items())}
     samples: dict[tuple[str, str], list[float]] = {key: [] for key in plants}
     try:
         for plant in plants.values():
@@ -174,12 +208,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 paths[(vessel, "native C (FMI 3)")] = native[f"native3/{vessel}"]
             paths[(vessel, "pythonfmu (FMI 2)")] = ref[vessel]
         tables = {}
-        for prebuilt in (False, True):
-            (tmp / f"run{prebuilt:d}").mkdir()
-            tables[prebuilt] = measure(paths, tmp / f"run{prebuilt:d}", args.rounds, args.round, prebuilt)
-    for prebuilt, timings in tables.items():
-        host = ("fmpy fmi2*/fmi3* functions, ctypes arrays built once" if prebuilt
-                else "fmpy setReal/doStep/getReal methods")
+        hosts = {"berth": "Berth's plant layer (plant.fmu.FmuPlant)",
+                 "methods": "fmpy setReal/doStep/getReal methods",
+                 "prebuilt": "fmpy fmi2*/fmi3* functions, ctypes arrays built once"}
+        for host in hosts:
+            (tmp / f"run-{host}").mkdir()
+            tables[host] = measure(paths, tmp / f"run-{host}", args.rounds, args.round, host == "prebuilt",
+                                   host == "berth")
+    for key, timings in tables.items():
+        host = hosts[key]
         by = {(t.vessel, t.kind): t for t in timings}
         print(f"\nset + doStep + get per {DT} s step through {host}: median (p10) over "
               f"{timings[0].steps} steps in {args.rounds} interleaved rounds")

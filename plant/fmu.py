@@ -23,8 +23,8 @@ import math
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -60,9 +60,8 @@ def read_fmu(path: Path):
     return md
 
 
-@dataclass(frozen=True)
-class PlantOutputs:
-    """One sample of the plant's outputs, in SI."""
+class PlantOutputs(NamedTuple):
+    """One sample of the plant's outputs, in SI (a NamedTuple: made once per step, it must be cheap)."""
 
     eta: tuple[float, float, float]
     nu: tuple[float, float, float] | None
@@ -103,6 +102,22 @@ class _Backend:
     def get(self, vrs: list[int]) -> list[float]: ...
     def step(self, t: float, h: float) -> None: ...
     def finish(self) -> None: ...
+
+    # The per-step path: the inputs and outputs as ctypes arrays built once (fmpy's setReal/getReal build
+    # new ones on every call, ~15 us of a native step), through fmpy's checked fmi*Set/Get functions.
+    def bind(self, in_vrs: list[int], out_vrs: list[int]) -> None:
+        self._in_vr = (ctypes.c_uint * len(in_vrs))(*in_vrs)
+        self._in_val = (ctypes.c_double * len(in_vrs))()
+        self._out_vr = (ctypes.c_uint * len(out_vrs))(*out_vrs)
+        self._out_val = (ctypes.c_double * len(out_vrs))()
+
+    def set_bound(self, values) -> None:
+        self._in_val[:] = values
+        self._set_raw(self._in_vr, self._in_val)
+
+    def get_bound(self) -> list[float]:
+        self._get_raw(self._out_vr, self._out_val)
+        return self._out_val[:]
 
 
 def _callbacks(module, *, step_finished: bool, log: _Logger):
@@ -148,6 +163,12 @@ class _RealBackend(_Backend):
         self.fmu.terminate()
         self.fmu.freeInstance()
 
+    def _set_raw(self, vr, val):
+        self._fmi_set(self.fmu.component, vr, len(vr), val)
+
+    def _get_raw(self, vr, val):
+        self._fmi_get(self.fmu.component, vr, len(vr), val)
+
 
 _FMI1_STATUS_FUNCTIONS = ("fmi1DoStep", "fmi1InitializeSlave", "fmi1CancelStep", "fmi1SetRealInputDerivatives",
                           "fmi1GetRealOutputDerivatives", "fmi1GetStatus", "fmi1GetRealStatus",
@@ -163,6 +184,7 @@ class _Fmi1(_RealBackend):
         self.fmu = self._slave(fmi1.FMU1Slave)
         self._callbacks = _callbacks(fmi1, step_finished=True, log=self.log)
         self.fmu.instantiate(functions=self._callbacks)
+        self._fmi_set, self._fmi_get = self.fmu.fmi1SetReal, self.fmu.fmi1GetReal
         for fn in _FMI1_STATUS_FUNCTIONS:
             f = self.fmu._functions.get(fn)
             if f is not None:
@@ -183,6 +205,7 @@ class _Fmi2(_RealBackend):
         self.fmu = self._slave(fmi2.FMU2Slave)
         self._callbacks = _callbacks(fmi2, step_finished=False, log=self.log)
         self.fmu.instantiate(callbacks=self._callbacks)
+        self._fmi_set, self._fmi_get = self.fmu.fmi2SetReal, self.fmu.fmi2GetReal
 
     def start(self, start_time, parameters):
         self.fmu.setupExperiment(None, start_time)
@@ -221,6 +244,12 @@ class _Fmi3(_Backend):
         self.fmu.terminate()
         self.fmu.freeInstance()
 
+    def _set_raw(self, vr, val):
+        self.fmu.fmi3SetFloat64(self.fmu.component, vr, len(vr), val, len(val))
+
+    def _get_raw(self, vr, val):
+        self.fmu.fmi3GetFloat64(self.fmu.component, vr, len(vr), val, len(val))
+
 
 _BACKENDS = {"1.0": _Fmi1, "2.0": _Fmi2, "3.0": _Fmi3}
 
@@ -253,6 +282,7 @@ class FmuPlant:
         out_roles = list(POSE_ROLES) + ([*VELOCITY_ROLES] if itf.has_velocity else [])
         self._fb_roles = list(itf.feedback_roles())
         self._out_roles = out_roles + self._fb_roles
+        self._has_nu = itf.has_velocity
         self._out = [p[r] for r in self._out_roles]
         self._extra_names = list(itf.extra_outputs)
         self._all_vrs = [q.value_reference for q in self._out] + list(itf.extra_outputs.values())
@@ -303,6 +333,7 @@ class FmuPlant:
             raise PlantConfigError(f"FMU {self.name!r} ({self.path.name}): cannot load or instantiate it: "
                                    f"{type(exc).__name__}: {exc}{self._log.tail()}") from None
         self._instantiated = True
+        self._backend.bind(self._in_vrs, self._all_vrs)
         items = []
         for role, value in parameters.items():
             port = self.interface.ports.get(role)
@@ -316,9 +347,9 @@ class FmuPlant:
     def set_inputs(self, values: Sequence[float]) -> None:
         """Set the command inputs (SI), in ``interface.commands`` order."""
         if self._in_conv is None:
-            self._call("set", self._in_vrs, list(values))
+            self._call("set_bound", values)
         else:
-            self._call("set", self._in_vrs, [c.from_si(float(v)) for c, v in zip(self._in_conv, values)])
+            self._call("set_bound", [c.from_si(float(v)) for c, v in zip(self._in_conv, values)])
 
     def do_step(self, t: float, h: float) -> None:
         self.t = t
@@ -327,17 +358,17 @@ class FmuPlant:
 
     def outputs(self) -> PlantOutputs:
         """The outputs at the present time, in SI; a non-finite value is a PlantError."""
-        vals = self._call("get", self._all_vrs)
+        vals = self._call("get_bound")
         n = len(self._out)
-        for i, v in enumerate(vals):
-            if not math.isfinite(v):
-                role = self._out_roles[i] if i < n else self._extra_names[i - n]
-                raise PlantError(f"FMU {self.name!r}: output {role!r} is {v} at t = {self.t:.3f} s{self._log.tail()}")
+        if not all(map(math.isfinite, vals)):
+            i = next(i for i, v in enumerate(vals) if not math.isfinite(v))
+            role = self._out_roles[i] if i < n else self._extra_names[i - n]
+            raise PlantError(f"FMU {self.name!r}: output {role!r} is {vals[i]} at t = {self.t:.3f} s{self._log.tail()}")
         si = vals[:n] if self._out_identity else [c.to_si(v) for c, v in zip(self._out_conv, vals[:n])]
         eta = (si[0], si[1], si[2])
         k = 3
         nu = None
-        if len(self._out_roles) > 3 and self._out_roles[3] == "u":
+        if self._has_nu:
             nu = (si[3], si[4], si[5])
             k = 6
         feedback = dict(zip(self._fb_roles, si[k:n]))
