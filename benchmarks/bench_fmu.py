@@ -6,7 +6,8 @@ run in interleaved rounds (``--round`` steps of each in turn, ``--rounds`` times
 them alike, and the table gives the median (and the 10th percentile) per step in microseconds and the ratio
 pythonfmu / native. Varying commands that saturate the thrusters, with a current. Nothing here asserts a time.
 
-Three hosts, three tables: Berth's own plant layer (``plant.fmu.FmuPlant``: ``set_inputs`` + ``do_step`` +
+The first table times the doStep call alone (the FMU's own step through the same host). Then three hosts, three
+tables: Berth's own plant layer (``plant.fmu.FmuPlant``: ``set_inputs`` + ``do_step`` +
 ``outputs``, what the orchestrator and the plant participant call), fmpy's ``setReal``/``doStep``/``getReal`` methods (which build ctypes arrays on every
 call: ~15 µs of the native step is that), and fmpy's ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` functions
 (the same checked calls) with the value-reference and value arrays built once, as a tuned host does. The C
@@ -87,9 +88,10 @@ class _Plant:
         self._flags = [ctypes.c_bool() for _ in range(3)]
         self._last = ctypes.c_double()
 
-    def run(self, steps: int, prebuilt: bool = False) -> list[float]:
+    def run(self, steps: int, prebuilt: bool = False, only_step: bool = False) -> list[float]:
         """Time ``steps`` steps; per-step seconds. ``prebuilt``: call fmpy's fmi2*/fmi3* functions with ctypes
-        arrays built once instead of its ``setReal``/``getReal`` methods, which build them on every call."""
+        arrays built once instead of its ``setReal``/``getReal`` methods, which build them on every call.
+        ``only_step``: time the doStep call alone (the FMU's own cost through the same host)."""
         out = []
         clock = time.perf_counter_ns
         fmu, c = self.fmu, self.fmu.component
@@ -97,6 +99,14 @@ class _Plant:
         in_vr, in_val, out_vr, out_val = self._in_vr, self._in_val, self._out_vr, self._out_val
         for _ in range(steps):
             cmd = _command(self.vessel, self.k)
+            if only_step:
+                self.set(self.inputs, cmd)
+                t0 = clock()
+                fmu.doStep(self.t, DT)
+                out.append((clock() - t0) * 1e-9)
+                self.t += DT
+                self.k += 1
+                continue
             t0 = clock()
             if not prebuilt:
                 self.set(self.inputs, cmd)
@@ -165,7 +175,7 @@ class Timing:
 
 
 def measure(paths: dict[tuple[str, str], Path], workdir: Path, rounds: int = 12, round_steps: int = 250,
-            prebuilt: bool = False, berth: bool = False) -> list[Timing]:
+            prebuilt: bool = False, berth: bool = False, only_step: bool = False) -> list[Timing]:
     """Per-step timings of the FMUs ``(vessel, kind) -> path``, in interleaved rounds (see ``_Plant.run``);
     ``berth``: through Berth's plant layer instead of fmpy directly."""
     # Plain folder names: pythonfmu does not decode a percent-escaped resource URI.
@@ -177,7 +187,7 @@ def measure(paths: dict[tuple[str, str], Path], workdir: Path, rounds: int = 12,
             plant.run(20)  # warm up
         for _ in range(rounds):
             for key, plant in plants.items():
-                samples[key] += plant.run(round_steps, prebuilt)
+                samples[key] += plant.run(round_steps, prebuilt, only_step) if not berth else plant.run(round_steps)
     finally:
         for plant in plants.values():
             plant.close()
@@ -208,17 +218,19 @@ def main(argv: Sequence[str] | None = None) -> int:
                 paths[(vessel, "native C (FMI 3)")] = native[f"native3/{vessel}"]
             paths[(vessel, "pythonfmu (FMI 2)")] = ref[vessel]
         tables = {}
-        hosts = {"berth": "Berth's plant layer (plant.fmu.FmuPlant)",
+        hosts = {"dostep": "fmpy doStep alone (the FMU's own step, set and get not timed)",
+                 "berth": "Berth's plant layer (plant.fmu.FmuPlant)",
                  "methods": "fmpy setReal/doStep/getReal methods",
                  "prebuilt": "fmpy fmi2*/fmi3* functions, ctypes arrays built once"}
         for host in hosts:
             (tmp / f"run-{host}").mkdir()
             tables[host] = measure(paths, tmp / f"run-{host}", args.rounds, args.round, host == "prebuilt",
-                                   host == "berth")
+                                   host == "berth", host == "dostep")
     for key, timings in tables.items():
         host = hosts[key]
         by = {(t.vessel, t.kind): t for t in timings}
-        print(f"\nset + doStep + get per {DT} s step through {host}: median (p10) over "
+        what = "doStep" if key == "dostep" else "set + doStep + get"
+        print(f"\n{what} per {DT} s step through {host}: median (p10) over "
               f"{timings[0].steps} steps in {args.rounds} interleaved rounds")
         print(f"{'vessel':<16} {'FMU':<20} {'median µs':>10} {'p10 µs':>8} {'pythonfmu / this':>17}")
         for t in timings:
