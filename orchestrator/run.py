@@ -868,6 +868,11 @@ def _finish(run: _Run, wall_start: float) -> None:
                 run.supervisor.stop()
     except Exception:
         _log.exception("error while stopping participants")
+    if run.plant is not None and run.k > 0 and len(run.series.t) == run.k:
+        try:  # interrupted between a step and reading its state: the trajectory ends at the state it reached
+            run.record_state(*run.read_state())
+        except Exception:
+            _log.warning("could not read the plant's state after the last step")
     try:
         run.flush_series()
     except Exception:
