@@ -1,84 +1,69 @@
-"""``python -m orchestrator`` / ``berth run``: a thin launcher and the orchestrator it runs as a child.
+"""``python -m orchestrator`` / ``berth run``: the command line over ``berth.api.run``, and the orchestrator
+process that ``berth.api.run`` starts.
 
-The launcher fixes the run id and the run directory, starts the orchestrator (this same command, with
-``BERTH_SUPERVISED=1``) and waits for it. SIGINT and SIGTERM to the launcher reach the orchestrator as one
-interrupt (it ends the run as ``interrupted``: zero thrust, summary, recording, exit 3). If the orchestrator
-process dies instead of exiting (a segmentation fault in a plant FMU it steps in process, or its plant guard
-killing it because the FMU hangs in doStep), the launcher writes the run's summary, trajectory and recording
-from what the orchestrator journaled as it went (``orchestrator.run.postmortem``) and exits 3 with
-``plant_lost``. The exit code is always one of the documented ones.
+``berth run`` parses its options into a call of ``berth.api.run``, which applies the overrides, writes the
+run's ``scenario.json`` and starts this same module as its child with ``--resolved`` (and
+``BERTH_SUPERVISED=1``): the orchestrator proper. SIGINT and SIGTERM to ``berth run`` reach the orchestrator
+as one interrupt (it ends the run as ``interrupted``: zero thrust, summary, recording, exit 3). If the
+orchestrator process dies instead of exiting (a segmentation fault in a plant FMU it steps in process, or its
+plant guard killing it because the FMU hangs in doStep), ``berth.api.run`` writes the run's summary,
+trajectory and recording from what the orchestrator journaled as it went (``orchestrator.run.postmortem``)
+and the exit code is 3 with ``plant_lost``. The exit code is always one of the documented ones.
 """
 from __future__ import annotations
 
 import argparse
 import os
 import signal
-import subprocess
 import sys
-import tomllib
-import uuid
+from dataclasses import replace
 from pathlib import Path
 
 from messages.bus import add_zenoh_args, zenoh_options_from_args
 
 from . import SUPERVISED_ENV
 
-EXIT_CODES = (0, 1, 2, 3)
-
 
 def parse_pace(text: str) -> tuple[str, float | None]:
-    if text == "lockstep":
-        return "lockstep", None
-    if text == "realtime":
-        return "realtime", None
-    if text.startswith("realtime:"):
-        try:
-            factor = float(text.split(":", 1)[1])
-        except ValueError:
-            factor = -1.0
-        if factor > 0:
-            return "realtime", factor
-    raise argparse.ArgumentTypeError(f"--pace {text!r}: use lockstep, realtime or realtime:FACTOR (FACTOR > 0)")
+    from berth.api import parse_pace as parse
+
+    try:
+        return parse(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"--pace {exc}") from None
 
 
 def build_parser(prog: str = "berth run") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description="Run one co-simulation scenario.")
-    p.add_argument("scenario", type=Path, help="scenario TOML file")
+    p.add_argument("scenario", type=Path, nargs="?",
+                   help="scenario TOML file (or a run directory's scenario.json, to run that run again)")
     p.add_argument("--out", type=Path, default=None, help="run directory (default runs/<run id>)")
     p.add_argument("--run-id", default=None, help="run id (default <scenario>-<random>)")
     p.add_argument("--pace", type=parse_pace, default=None, metavar="lockstep|realtime[:FACTOR]",
                    help="lockstep (deterministic, default) or realtime paced to the wall clock")
     p.add_argument("--no-spawn", action="store_true", help="do not start the participants; wait for them")
     p.add_argument("--method", default=None, help="override planner.method")
-    p.add_argument("--fmu", default=None, help="override vessel.fmu (the plant FMU)")
+    p.add_argument("--fmu", default=None,
+                   help="override the plant: an FMU, or a plant file (.toml: the [vessel] fmu, inputs, outputs, ports)")
     p.add_argument("--dynamic-obstacles", choices=("wait", "predict"), default=None,
                    help="override planner.dynamic_obstacles (moving obstacles: stop-and-wait or predict)")
     p.add_argument("--plant", choices=("auto", "in_process", "process"), default=None,
                    help="override run.plant: step the FMU in the orchestrator or in its own process (berth plant)")
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="override run.max_time_s")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-clock limit: interrupt the run after S seconds (summary and recording written)")
+    p.add_argument("--resolved", type=Path, default=None, help=argparse.SUPPRESS)
+    """The orchestrator child's input: the run's scenario.json, written by berth.api.run."""
     add_zenoh_args(p)
     return p
 
 
-def _options(args):
-    from .run import RunOptions
-
-    pace, factor = args.pace if args.pace else (None, None)
-    zopts = zenoh_options_from_args(args)
-    listen = zopts.listen[0] if zopts.listen else None
-    from dataclasses import replace
-
-    return RunOptions(
-        scenario=args.scenario, out_dir=args.out, run_id=args.run_id, pace=pace, realtime_factor=factor,
-        spawn=not args.no_spawn, listen=listen, zenoh=replace(zopts, listen=zopts.listen[1:]),
-        method=args.method, fmu=args.fmu, max_time_s=args.max_time, dynamic_obstacles=args.dynamic_obstacles,
-        plant=args.plant,
-    )
-
-
 def _run_child(args) -> int:
-    """The orchestrator under the launcher: interrupts come from the launcher as SIGTERM, once."""
-    from .run import main as run_main
+    """The orchestrator under ``berth.api.run``: interrupts come from it as SIGTERM, once."""
+    from berth.api import read_resolved
+    from messages.bus import ZenohOptions
+
+    from .run import RunOptions, main as run_main
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C reaches the launcher, which forwards it once
 
@@ -87,54 +72,41 @@ def _run_child(args) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, interrupt)
-    return run_main(_options(args))
+    sc, options = read_resolved(args.resolved)
+    zenoh = options.get("zenoh")
+    zopts = ZenohOptions(**{k: tuple(v) if isinstance(v, list) else v for k, v in zenoh.items()}) if zenoh else ZenohOptions()
+    return run_main(RunOptions(scenario=sc, out_dir=args.out, run_id=args.run_id, spawn=options.get("spawn", True),
+                               listen=options.get("listen"), zenoh=zopts))
 
 
-def _default_run_id(scenario: Path) -> str | None:
-    """The run id the orchestrator would pick (``<name>-<random>``), or None if the file cannot be read
-    (the orchestrator then reports it)."""
+def _run(args) -> int:
+    """``berth run``: the options as one ``berth.api.run`` call; bad input is one line and exit 2."""
+    from berth.api import EXIT_BAD_INPUT, RunSetupError, run
+    from messages.errors import ScenarioError
+    from plant.errors import PlantConfigError
+
+    if args.scenario is None:
+        build_parser().error("the scenario file is required")
+    pace, factor = args.pace if args.pace else (None, None)
+    zopts = zenoh_options_from_args(args)
     try:
-        with open(scenario, "rb") as fh:
-            name = tomllib.load(fh).get("name")
-    except (OSError, tomllib.TOMLDecodeError):
-        return None
-    return f"{name[:40]}-{uuid.uuid4().hex[:8]}" if isinstance(name, str) and name else None
-
-
-def launch(argv: list[str], args) -> int:
-    """Run the orchestrator as a child and stand behind it (module docstring)."""
-    run_id = args.run_id or _default_run_id(args.scenario)
-    extra = []
-    if run_id and not args.run_id:
-        extra += ["--run-id", run_id]
-    out_dir = args.out or (Path("runs") / run_id if run_id else None)
-    if out_dir is not None and not args.out:
-        extra += ["--out", str(out_dir)]
-    env = dict(os.environ, **{SUPERVISED_ENV: "1"})
-    child = subprocess.Popen([sys.executable, "-m", "orchestrator", *argv, *extra], env=env)
-
-    def forward(signum, frame):
-        if child.poll() is None:
-            child.send_signal(signal.SIGTERM)
-
-    signal.signal(signal.SIGINT, forward)
-    signal.signal(signal.SIGTERM, forward)
-    rc = child.wait()
-    if rc in EXIT_CODES:
-        return rc
-    if out_dir is None or not Path(out_dir).is_dir():
-        print(f"berth run: the orchestrator died (code {rc}) before the run directory existed", flush=True)
-        return 3
-    from .run import postmortem
-
-    return postmortem(_options(args), run_id, Path(out_dir), rc)
+        result = run(args.scenario, plant=args.fmu, method=args.method, max_time_s=args.max_time, pace=pace,
+                     realtime_factor=factor, spawn=not args.no_spawn, plant_place=args.plant,
+                     dynamic_obstacles=args.dynamic_obstacles, run_id=args.run_id, out_dir=args.out,
+                     listen=zopts.listen[0] if zopts.listen else None,
+                     zenoh=replace(zopts, listen=zopts.listen[1:]), timeout_s=args.timeout,
+                     raise_bad_input=False, forward_signals=True)
+    except (ScenarioError, RunSetupError, PlantConfigError) as exc:
+        print(f"berth run: {exc}", flush=True)
+        return EXIT_BAD_INPUT
+    return result.exit_code
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if os.environ.get(SUPERVISED_ENV) == "1":
+    if os.environ.get(SUPERVISED_ENV) == "1" and args.resolved is not None:
         return _run_child(args)
-    return launch(list(sys.argv[1:] if argv is None else argv), args)
+    return _run(args)
 
 
 if __name__ == "__main__":

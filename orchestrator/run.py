@@ -69,7 +69,8 @@ _log = logging.getLogger("berth.orchestrator")
 class RunOptions:
     """Options of one ``berth run``."""
 
-    scenario: Path
+    scenario: Path | Scenario
+    """A scenario file, or the Scenario itself (as ``berth.api.run`` hands it over, overrides applied)."""
     out_dir: Path | None = None
     """Run directory (default runs/<run id>)."""
     run_id: str | None = None
@@ -703,7 +704,7 @@ def _closed(pts) -> np.ndarray:
 def prepare(opts: RunOptions) -> tuple[Scenario, str, Path]:
     """The scenario with the command line's overrides, the run id and the run directory; raises ScenarioError
     or ValueError for bad input."""
-    sc = load_scenario(opts.scenario)
+    sc = opts.scenario if isinstance(opts.scenario, Scenario) else load_scenario(opts.scenario)
     overrides = {}
     if opts.method:
         overrides["planner"] = {"method": opts.method}
