@@ -219,6 +219,9 @@ class RunConfig:
     """Wall time a participant may take to answer one step before it counts as stalled."""
     fmu_internal_step_s: float = 0.01
     """The plant's fixed RK4 step (the FMU's h_int parameter)."""
+    stop_on_collision: bool = True
+    """End the run at the first sample where the simulated hull leaves the water or touches an obstacle
+    (event ``collision``, exit_reason ``collision``, exit 1); false runs on to the time limit."""
     plant: str = "auto"
     """Where the plant FMU runs: in_process (stepped by the orchestrator) | process (the plant participant,
     `berth plant`, behind the step watchdog: a crash or hang of the FMU ends the run cleanly) | auto (Berth's

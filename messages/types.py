@@ -52,6 +52,7 @@ EVENT_KINDS = (
     "reached",
     "docked",
     "time_limit",
+    "collision",
     "info",
 )
 

@@ -13,7 +13,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-__all__ = ["hull_vertices", "clearance", "DockMonitor", "wrap_angle", "percentiles", "body_velocity"]
+__all__ = ["hull_vertices", "clearance", "ContactMonitor", "describe_against", "DockMonitor", "wrap_angle",
+           "percentiles", "body_velocity"]
 
 
 def wrap_angle(a):
@@ -85,6 +86,49 @@ def clearance(times: np.ndarray, eta: np.ndarray, hull: np.ndarray, harbor: Poly
         for i in np.nonzero(closer)[0]:
             what[i] = f"obstacle[{k}]"
     return best, what
+
+
+def describe_against(what: str | None, obstacles=()) -> str:
+    """``land`` / ``obstacle[i]`` (as ``clearance`` labels them) in words: ``land (the harbor boundary)``,
+    ``obstacle 'west'``, ``obstacle #2 (moving)``."""
+    if what in (None, "land"):
+        return "land (the harbor boundary)"
+    if what.startswith("obstacle[") and what.endswith("]"):
+        k = int(what[len("obstacle["):-1])
+        if k < len(obstacles):
+            ob = obstacles[k]
+            label = f"'{ob.name}'" if ob.name else f"#{k}"
+            return f"obstacle {label}" + (f" ({ob.kind})" if ob.kind != "known" else "")
+    return what
+
+
+class ContactMonitor:
+    """The referee during a run: does the simulated hull at one sample leave the water or touch an obstacle
+    (moving ones where they are at that sim time)? A prepared-geometry test of one polygon, ~10-20 us."""
+
+    def __init__(self, hull: np.ndarray, harbor: Polygon, obstacles=()):
+        self.hull = np.asarray(hull, dtype=float)
+        self.harbor = harbor
+        shapely.prepare(self.harbor)
+        self.obstacles = tuple(obstacles)
+        self._static = {k: Polygon(ob.polygon) for k, ob in enumerate(self.obstacles) if ob.kind != "moving"}
+        for poly in self._static.values():
+            shapely.prepare(poly)
+
+    def check(self, t: float, eta) -> str | None:
+        """``land``, ``obstacle[i]``, or None when the hull is clear."""
+        from messages.world import obstacle_polygon_at
+
+        hull = Polygon(hull_vertices(np.asarray(eta, dtype=float)[None, :], self.hull)[0])
+        if not self.harbor.contains(hull):
+            return "land"
+        for k, ob in enumerate(self.obstacles):
+            poly = self._static.get(k)
+            if poly is None:
+                poly = Polygon(obstacle_polygon_at(ob, t))
+            if poly.intersects(hull):
+                return f"obstacle[{k}]"
+        return None
 
 
 @dataclass

@@ -53,7 +53,8 @@ from plant.setup import check_interface, open_plant, plant_path
 from . import SUPERVISED_ENV
 from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantLost
 from .remote_plant import RemotePlant
-from .metrics import DockMonitor, body_velocity, clearance, hull_vertices, percentiles
+from .metrics import (ContactMonitor, DockMonitor, body_velocity, clearance, describe_against, hull_vertices,
+                      percentiles)
 from .supervisor import Supervisor
 
 __all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_INPUT", "EXIT_FAILURE"]
@@ -274,7 +275,8 @@ class _Run:
                 self.bus.publish(self.bus.keys.event, ev)
             except Exception:
                 _log.exception("could not publish event %s", kind)
-        log = _log.warning if kind in ("participant_lost", "participant_stalled", "plant_error", "plant_lost") else _log.info
+        log = (_log.warning if kind in ("participant_lost", "participant_stalled", "plant_error", "plant_lost", "collision")
+               else _log.info)
         log("event %s at t=%.1f s: %s", kind, t, message)
 
     def _record_event(self, ev: Event) -> None:
@@ -283,7 +285,7 @@ class _Run:
         self.journal.event(self.events[-1])
         self.recorder.set_time(ev.t)
         self.recorder.log(ENTITY.events, rr.TextLog(f"[{ev.source}] {ev.kind}: {ev.message}",
-                                                    level="WARN" if ev.kind.endswith(("lost", "stalled", "error", "failed")) else "INFO"))
+                                                    level="WARN" if ev.kind.endswith(("lost", "stalled", "error", "failed", "collision")) else "INFO"))
 
     # -- setup ------------------------------------------------------------------------------------
     def setup_plant(self) -> None:
@@ -469,6 +471,8 @@ class _Run:
         monitor = DockMonitor(sc.dock.pose, sc.dock.position_tolerance_m, math.radians(sc.dock.heading_tolerance_deg),
                               sc.dock.speed_tolerance, sc.dock.hold_s,
                               rest_arm_m=float(np.max(np.abs(self.params.hull[:, 0]))))
+        contact = (ContactMonitor(self.params.hull, Polygon(sc.harbor.polygon), sc.obstacles)
+                   if sc.run.stop_on_collision else None)
         zero = [0.0] * len(self.plant.interface.commands)
         u = zero
         latest: ThrusterCommand | None = None
@@ -484,6 +488,13 @@ class _Run:
                 self.guard.leave()
             t_fmu = time.perf_counter() - t_step0
             self.record_state(st, nu_true)
+            hit = contact.check(st.t, st.eta) if contact is not None else None
+            if hit is not None:
+                self.exit_reason = "collision"
+                self.event("collision", f"the hull touched {describe_against(hit, sc.obstacles)} at t = {st.t:.1f} s "
+                           f"(vessel at x {st.eta[0]:.1f} m, y {st.eta[1]:.1f} m, heading "
+                           f"{math.degrees(st.eta[2]) % 360:.0f} deg)", against=hit, eta=list(st.eta))
+                break
             if monitor.update(st.t, st.eta, nu_true):
                 self.reached_at = monitor.since
                 self.exit_reason = "reached" if sc.planner.method == "none" else "docked"
@@ -619,7 +630,7 @@ class _Run:
                     "host": hd.info.host if hd.info else None,
                 })
         reached = self.exit_reason in ("reached", "docked")
-        collided = bool(min_clear is not None and min_clear < 0)
+        collided = bool(min_clear is not None and min_clear < 0) or self.exit_reason == "collision"
         return {
             "success": reached and not collided,
             "scenario": sc.name,
