@@ -1,4 +1,5 @@
-"""Helpers for tests that run Berth's commands as real processes."""
+"""Helpers for tests that run Berth's commands as real processes, and for tests that run scenarios through
+``berth.api.run`` (the ``berth_run`` fixture, or ``run_once`` in shared fixtures)."""
 from __future__ import annotations
 
 import csv
@@ -28,6 +29,25 @@ def berth(*args, fmu_dir: Path, timeout: float = 600, check_rc: int | None = Non
         raise AssertionError(f"berth {' '.join(map(str, args))} exited {res.returncode}, expected {check_rc}\n"
                              f"stdout:\n{res.stdout[-4000:]}\nstderr:\n{res.stderr[-4000:]}")
     return res
+
+
+def run_once(base: Path, scenario, *, fmu_dir: Path, **changes):
+    """``berth.api.run(scenario, **changes)`` into ``base/run``, its console output in ``base/console.log``: for
+    module- or session-scoped fixtures that share one run among several tests (``berth_run`` is per test)."""
+    from berth.api import run
+
+    return run(scenario, out_dir=base / "run", fmu_dir=fmu_dir, stdout=base / "console.log", **changes)
+
+
+def explain(result) -> str:
+    """A failed assertion's message for a ``RunResult``: its exit, failure and the tail of its console output."""
+    lines = [f"exit {result.exit_code} ({result.exit_reason}): {result.failure or 'no failure'}; "
+             f"run folder {result.run_dir}"]
+    for console in (result.run_dir / "console.log", result.run_dir.parent / "console.log"):
+        if console.is_file():
+            lines.append(console.read_text(errors="replace")[-4000:])
+            break
+    return "\n".join(lines)
 
 
 def berth_popen(*args, fmu_dir: Path, log: Path) -> subprocess.Popen:

@@ -27,6 +27,13 @@ def fmu_dir(built_fmus) -> Path:
     return d
 
 
+@pytest.fixture(scope="session")
+def berth_fmu_dir(fmu_dir) -> Path:
+    """The plugin's ``berth_fmu_dir``, overridden: ``berth_run`` runs use the session's FMUs (``fmu_dir``), as
+    BERTH_FMU_DIR does for the command-line helper in _berth.py."""
+    return fmu_dir
+
+
 @pytest.fixture
 def open_plant(tmp_path):
     """``open_plant(path, start=True, **parameters)``: a started ``_fmu_driver.Plant``, closed after the test."""
