@@ -45,6 +45,7 @@ from messages.bus import ZenohOptions
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
 from orchestrator import SUPERVISED_ENV
+from messages.types import Event
 from messages.scenario import Scenario, load_scenario, scenario_from_dict, scenario_to_dict, with_overrides
 from plant.errors import PlantConfigError
 
@@ -202,19 +203,8 @@ def resolve(scenario: Scenario | str | Path, *, plant: "Plant | str | Path | Non
 # ---------------------------------------------------------------------------------------------------------
 # Results
 # ---------------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RunEvent:
-    """One entry of the run's event log (``summary.json`` ``events``)."""
-
-    step: int
-    t: float
-    kind: str
-    source: str
-    message: str = ""
-    data: Mapping[str, Any] = field(default_factory=dict)
-
-    def __str__(self) -> str:
-        return f"{self.kind} at t = {self.t:g} s ({self.source}{': ' + self.message if self.message else ''})"
+RunEvent = Event
+"""One entry of the run's event log (``summary.json`` ``events``): step, t, kind, source, message, data."""
 
 
 @dataclass(frozen=True)
@@ -236,17 +226,11 @@ class Trajectory:
 
     @classmethod
     def read(cls, path: Path) -> "Trajectory":
-        with open(path) as fh:
-            header = fh.readline().rstrip("\n").split(",")
-            rows = []
-            for line in fh:
-                if not line.endswith("\n"):
-                    break
-                cells = line.rstrip("\n").split(",")
-                if len(cells) != len(header):
-                    break
-                rows.append([float(c) if c else math.nan for c in cells])
-        a = np.asarray(rows, dtype=float).reshape(len(rows), len(header))
+        from orchestrator.run import trajectory_rows
+
+        header, rows = trajectory_rows(path)
+        a = np.array([[math.nan if v is None else v for v in row] for row in rows], dtype=float)
+        a = a.reshape(len(rows), len(header))
         return cls(t=a[:, 0], eta=a[:, 1:4], nu=a[:, 4:7], u=a[:, 7:], command_names=tuple(header[7:]))
 
 

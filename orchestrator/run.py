@@ -686,8 +686,10 @@ def write_trajectory(path: Path, s: _Series, command_names) -> None:
             fh.write(_csv_row(s, i, len(command_names)))
 
 
-def read_trajectory(path: Path, s: _Series) -> None:
-    """Fill ``s`` from a (possibly cut-off) trajectory.csv: every complete row."""
+def trajectory_rows(path: Path) -> tuple[list[str], list[list[float | None]]]:
+    """The header and every complete row of a (possibly cut-off) trajectory.csv; an empty cell (the command
+    of the last sample) is None."""
+    rows: list[list[float | None]] = []
     with open(path) as fh:
         header = fh.readline().rstrip("\n").split(",")
         for line in fh:
@@ -697,13 +699,20 @@ def read_trajectory(path: Path, s: _Series) -> None:
             if len(cells) != len(header):
                 break
             try:
-                vals = [float(c) for c in cells[:7]]
-                u = [float(c) for c in cells[7:]] if all(cells[7:]) else None
+                rows.append([float(c) if c else None for c in cells])
             except ValueError:
                 break
-            s.add(vals[0], vals[1:4], vals[4:7])
-            if u is not None:
-                s.u.append(u)
+    return header, rows
+
+
+def read_trajectory(path: Path, s: _Series) -> None:
+    """Fill ``s`` from a (possibly cut-off) trajectory.csv: every complete row."""
+    for row in trajectory_rows(path)[1]:
+        if any(v is None for v in row[:7]):
+            break
+        s.add(row[0], row[1:4], row[4:7])
+        if all(v is not None for v in row[7:]):
+            s.u.append(row[7:])
 
 
 def _closed(pts) -> np.ndarray:
