@@ -9,8 +9,10 @@ import time
 import numpy as np
 import pytest
 
-from _berth import (ROOT, berth, berth_popen, read_recording, scalar_series, summary, trajectory, wait_for_text,
-                    write_scenario)
+from berth.testing import assert_no_collision, assert_reached
+from plant.errors import PlantConfigError
+from _berth import (ROOT, berth, berth_popen, explain, read_recording, run_once, scalar_series, summary, trajectory,
+                    wait_for_text, write_scenario)
 
 pytestmark = pytest.mark.integration
 
@@ -21,16 +23,16 @@ CLIPPER = ROOT / "scenarios" / "clipper_station_keeping.toml"
 
 @pytest.fixture(scope="module")
 def milli_run(fmu_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("milli") / "run"
-    res = berth("run", MILLI, "--out", out, "--run-id", "milli-sk", fmu_dir=fmu_dir)
-    return out, res
+    return run_once(tmp_path_factory.mktemp("milli"), MILLI, fmu_dir=fmu_dir, run_id="milli-sk")
 
 
 @pytest.mark.slow
 def test_milliampere_station_keeping_reaches_and_holds(milli_run):
-    out, res = milli_run
-    assert res.returncode == 0, res.stdout + res.stderr
-    s = summary(out)
+    r = milli_run
+    assert r.exit_code == 0, explain(r)
+    assert_no_collision(r)
+    assert_reached(r, position_m=0.5, heading_deg=5.0)
+    s = r.summary
     assert s["reached"] is True and s["exit_reason"] == "reached"
     assert s["final_position_error_m"] < 0.5
     assert s["final_heading_error_deg"] < 5.0
@@ -43,51 +45,54 @@ def test_milliampere_station_keeping_reaches_and_holds(milli_run):
     assert roles["controller"]["pid"] != roles["orchestrator"]["pid"]
     assert roles["controller"]["host"]
     for f in ("recording.rrd", "summary.json", "trajectory.csv", "run.log", "controller.log"):
-        assert (out / f).is_file(), f
+        assert (r.run_dir / f).is_file(), f
     assert s["recording"]["unreadable_segments"] == []
 
 
 @pytest.mark.slow
 def test_recording_holds_every_process_and_matches_the_trajectory(milli_run):
-    out, _ = milli_run
-    rec = read_recording(out / "recording.rrd")
+    r = milli_run
+    assert r.recording is not None, explain(r)
+    rec = read_recording(r.recording)
     for entity in ("/world/harbor", "/world/dock", "/world/vessel/hull", "/plots/eta/x", "/plots/nu/u",
                    "/controller/tau/X", "/controller/commands/fx1", "/controller/tracking_error/x", "/events"):
         assert entity in rec, f"{entity} missing; have {sorted(rec)}"
-    traj = trajectory(out)
+    traj = r.trajectory
     t, x = scalar_series(rec, "/plots/eta/x")
     assert len(t) == len(traj)
-    assert x[-1] == pytest.approx(float(traj[-1]["x"]), abs=1e-9)
-    assert t[-1] == pytest.approx(float(traj[-1]["t"]), abs=1e-6)
+    assert x[-1] == pytest.approx(traj.eta[-1, 0], abs=1e-9)
+    assert t[-1] == pytest.approx(traj.t[-1], abs=1e-6)
     hull_rows = sum(b.num_rows for b in rec["/world/vessel/hull"])
     assert hull_rows == len(traj)
     # the controller's commands are the ones the plant received
     tc, fx1 = scalar_series(rec, "/controller/commands/fx1")
-    applied = np.array([float(r["fx1"]) for r in traj[:-1]])
+    applied = traj.u[:-1, traj.command_names.index("fx1")]
     assert len(fx1) == len(applied)
     np.testing.assert_array_equal(fx1, applied)
 
 
 @pytest.mark.slow
-def test_clipper_station_keeping_reaches_and_holds(fmu_dir, tmp_path):
-    out = tmp_path / "run"
-    berth("run", CLIPPER, "--out", out, fmu_dir=fmu_dir, check_rc=0)
-    s = summary(out)
+def test_clipper_station_keeping_reaches_and_holds(berth_run):
+    r = berth_run(CLIPPER)
+    assert r.exit_code == 0, explain(r)
+    assert_no_collision(r)
+    assert_reached(r, position_m=0.5, heading_deg=5.0)
+    s = r.summary
     assert s["reached"] is True
     assert s["final_position_error_m"] < 0.5 and s["final_heading_error_deg"] < 5.0
     assert s["collided"] is False
 
 
-def test_lockstep_runs_are_identical(fmu_dir, tmp_path):
-    outs = [tmp_path / f"run{i}" for i in range(2)]
-    for out in outs:
-        berth("run", MILLI, "--out", out, "--max-time", "15", fmu_dir=fmu_dir, check_rc=1)
-    a, b = ((o / "trajectory.csv").read_bytes() for o in outs)
+def test_lockstep_runs_are_identical(berth_run):
+    runs = [berth_run(MILLI, max_time_s=15) for _ in range(2)]
+    for r in runs:
+        assert r.exit_code == 1, explain(r)
+    a, b = ((r.run_dir / "trajectory.csv").read_bytes() for r in runs)
     assert len(a.splitlines()) == 1 + 151  # header + samples 0..150
     assert a == b
 
 
-def test_fmu_with_other_variable_names_swaps_in_by_port_mapping(fmu_dir, built_fmus, tmp_path):
+def test_fmu_with_other_variable_names_swaps_in_by_port_mapping(berth_run, built_fmus, tmp_path):
     alt = built_fmus["MilliAmpereAlt"]
     ports = """
 [vessel.ports]
@@ -114,19 +119,20 @@ r0 = "yaw_rate0"
     assert "x" not in names and "north" in names, "the Alt FMU must really use other names"
     scen = write_scenario(tmp_path / "alt.toml", MILLI, {'model = "milliampere"': f'model = "milliampere"\nfmu = "{alt}"'},
                           append=ports)
-    ref, swapped = tmp_path / "ref", tmp_path / "alt"
-    berth("run", MILLI, "--out", ref, "--max-time", "10", fmu_dir=fmu_dir, check_rc=1)
-    berth("run", scen, "--out", swapped, "--max-time", "10", fmu_dir=fmu_dir, check_rc=1)
-    assert summary(swapped)["fmu"] == str(alt)
-    assert (ref / "trajectory.csv").read_bytes() == (swapped / "trajectory.csv").read_bytes()
+    ref, swapped = berth_run(MILLI, max_time_s=10), berth_run(scen, max_time_s=10)
+    for r in (ref, swapped):
+        assert r.exit_code == 1, explain(r)
+    assert swapped.summary["fmu"] == str(alt)
+    assert (ref.run_dir / "trajectory.csv").read_bytes() == (swapped.run_dir / "trajectory.csv").read_bytes()
 
 
-def test_unmapped_fmu_variable_is_a_clear_error(fmu_dir, built_fmus, tmp_path):
+def test_unmapped_fmu_variable_is_a_clear_error(berth_run, built_fmus, tmp_path):
     alt = built_fmus["MilliAmpereAlt"]
     scen = write_scenario(tmp_path / "alt.toml", MILLI, {'model = "milliampere"': f'model = "milliampere"\nfmu = "{alt}"'})
-    res = berth("run", scen, "--out", tmp_path / "out", fmu_dir=fmu_dir)
-    assert res.returncode == 2
-    assert "role 'fx1'" in res.stdout and "[vessel.ports]" in res.stdout and "thrust_fwd_x" in res.stdout
+    with pytest.raises(PlantConfigError) as err:
+        berth_run(scen)
+    msg = str(err.value)
+    assert "role 'fx1'" in msg and "[vessel.ports]" in msg and "thrust_fwd_x" in msg
 
 
 def test_bad_scenario_exits_2_naming_file_and_key(fmu_dir, tmp_path):
@@ -233,10 +239,10 @@ def test_missing_participant_is_named_after_the_startup_timeout(fmu_dir, tmp_pat
     assert "controller" in s["failure"] and "did not join" in s["failure"]
 
 
-def test_realtime_pace(fmu_dir, tmp_path):
-    out = tmp_path / "run"
-    berth("run", MILLI, "--out", out, "--pace", "realtime:25", "--max-time", "10", fmu_dir=fmu_dir, check_rc=1)
-    s = summary(out)
+def test_realtime_pace(berth_run):
+    r = berth_run(MILLI, pace="realtime", realtime_factor=25, max_time_s=10)
+    assert r.exit_code == 1, explain(r)
+    s = r.summary
     assert s["pace"] == "realtime:25"
     assert s["steps"] == 100
     # paced: never faster than asked (it can only be slower on a loaded machine)
