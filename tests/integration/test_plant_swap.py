@@ -1,16 +1,18 @@
 """Plants Berth did not shape, swapped in by scenario configuration alone: FMI 1.0 and 3.0, tau inputs in the
 body and the NED frame, pose-only outputs with an observer, dotted foreign names in kN, deg and knots.
 
-Each plant holds station and docks in ``milliampere_open_harbor``; each bad port map exits 2 with a message
-naming the file, the role and the fix."""
+Each plant holds station and docks in ``milliampere_open_harbor``; each bad port map is refused (``berth_run``
+raises ``PlantConfigError``, ``berth run`` exits 2) with a message naming the file, the role and the fix."""
 from __future__ import annotations
 
-import csv
+import re
 
 import numpy as np
 import pytest
 
-from _berth import ROOT, berth, read_recording, summary, trajectory, write_scenario
+from berth.testing import assert_docked, assert_no_collision, assert_reached
+from plant.errors import PlantConfigError
+from _berth import ROOT, berth, explain, read_recording, run_once, write_scenario
 
 pytestmark = pytest.mark.integration
 
@@ -77,11 +79,13 @@ def scenario_for(tmp_path, base, kind, plants, **kw):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", list(PLANTS))
-def test_foreign_plant_holds_station(kind, plants, fmu_dir, tmp_path):
-    out = tmp_path / "run"
+def test_foreign_plant_holds_station(kind, plants, berth_run, tmp_path):
     sc = scenario_for(tmp_path, HOLD, kind, plants)
-    berth("run", sc, "--out", out, "--run-id", f"hold-{kind.replace('_', '-')}", fmu_dir=fmu_dir, check_rc=0)
-    s = summary(out)
+    r = berth_run(sc, run_id=f"hold-{kind.replace('_', '-')}")
+    assert r.exit_code == 0, explain(r)
+    assert_no_collision(r)
+    assert_reached(r)
+    s = r.summary
     assert s["reached"] and not s["collided"]
     assert s["plant"]["inputs"] == PROFILE.get(kind, ("thrusters",))[0]
 
@@ -89,29 +93,31 @@ def test_foreign_plant_holds_station(kind, plants, fmu_dir, tmp_path):
 @pytest.fixture(scope="module")
 def berth_dock(fmu_dir, tmp_path_factory):
     """The docking run with Berth's own FMI 2.0 milliAmpere FMU, for comparison."""
-    out = tmp_path_factory.mktemp("own") / "run"
-    berth("run", DOCK, "--out", out, "--run-id", "dock-own", fmu_dir=fmu_dir, check_rc=0)
-    return out
+    r = run_once(tmp_path_factory.mktemp("own"), DOCK, fmu_dir=fmu_dir, run_id="dock-own")
+    assert r.exit_code == 0, explain(r)
+    return r
 
 
-def _max_diff(a: list[dict], b: list[dict]) -> float:
-    n = min(len(a), len(b))
-    xa = np.array([[float(r[k]) for k in ("x", "y")] for r in a[:n]])
-    xb = np.array([[float(r[k]) for k in ("x", "y")] for r in b[:n]])
+def _max_diff(a, b) -> float:
+    """The largest distance between the positions of two runs' trajectories at the same step."""
+    n = min(len(a.trajectory), len(b.trajectory))
+    xa, xb = a.trajectory.eta[:n, :2], b.trajectory.eta[:n, :2]
     return float(np.max(np.hypot(*(xa - xb).T)))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("kind", list(PLANTS))
-def test_foreign_plant_docks(kind, plants, fmu_dir, tmp_path, berth_dock, record_property):
-    out = tmp_path / "run"
+def test_foreign_plant_docks(kind, plants, berth_run, tmp_path, berth_dock, record_property):
     sc = scenario_for(tmp_path, DOCK, kind, plants)
-    berth("run", sc, "--out", out, "--run-id", f"dock-{kind.replace('_', '-')}", fmu_dir=fmu_dir, check_rc=0)
-    s = summary(out)
+    r = berth_run(sc, run_id=f"dock-{kind.replace('_', '-')}")
+    assert r.exit_code == 0, explain(r)
+    assert_no_collision(r)
+    assert_docked(r, position_m=0.5)
+    s = r.summary
     assert s["docked"] and not s["collided"] and s["min_clearance_m"] > 0
     assert s["final_position_error_m"] < 0.5
-    own = summary(berth_dock)
-    diff = _max_diff(trajectory(out), trajectory(berth_dock))
+    own = berth_dock.summary
+    diff = _max_diff(r, berth_dock)
     record_property("dock_time_s", s["dock_time_s"])
     record_property("own_dock_time_s", own["dock_time_s"])
     record_property("max_position_difference_m", diff)
@@ -124,94 +130,100 @@ def test_foreign_plant_docks(kind, plants, fmu_dir, tmp_path, berth_dock, record
         record_property("observer_nu_rms", obs["nu_rms"])
         assert obs["truth"] == "plant" and obs["estimates"] > 1000
         assert obs["nu_rms"]["u"] < 0.05 and obs["nu_rms"]["v"] < 0.05 and obs["nu_rms"]["r"] < 0.01
-        rec = read_recording(out / "recording.rrd")
+        rec = read_recording(r.recording)
         for entity in ("/plots/nu_hat/u", "/plots/nu_error/u", "/plots/nu/u"):
             assert entity in rec, f"{entity} missing"
         ports = s["plant"]["ports"]
         assert ports["psi"]["unit"] == "deg" and ports["X" if "X" in ports else "F_north"]["unit"] == "kN"
 
 
-def _bad(tmp_path, fmu_dir, plants, ports, kind="tau_body_eta", base=HOLD, fmu_kind=None, extra_edit=None):
+def _bad(tmp_path, berth_run, plants, ports, kind="tau_body_eta", base=HOLD, fmu_kind=None, extra_edit=None):
+    """The message of the ``PlantConfigError`` a run with this port map raises (naming the scenario file)."""
     sc = scenario_for(tmp_path, base, kind, plants, ports=ports, fmu_kind=fmu_kind)
     if extra_edit:
         sc.write_text(sc.read_text().replace(*extra_edit))
-    out = tmp_path / "run"
-    res = berth("run", sc, "--out", out, "--run-id", "bad-map", fmu_dir=fmu_dir)
-    assert res.returncode == 2, res.stdout + res.stderr
-    msg = res.stdout + res.stderr
-    assert str(sc) in msg
-    return msg
+    with pytest.raises(PlantConfigError, match=re.escape(str(sc))) as err:
+        berth_run(sc, run_id="bad-map")
+    return str(err.value)
 
 
 GOOD = dict(PLANTS["tau_body_eta"][1])
 
 
-def test_misspelt_role_is_named_with_the_fix(tmp_path, fmu_dir, plants):
+def test_misspelt_role_exits_2_naming_it_with_the_fix(tmp_path, fmu_dir, plants):
+    """The command line's side of a bad port map (the other port-map tests raise from berth_run): exit 2 and
+    the message, naming the scenario file, on the console."""
     ports = {**{k: v for k, v in GOOD.items() if k != "current_direction"}, "current_directoin": "env.current.dir"}
-    msg = _bad(tmp_path, fmu_dir, plants, ports)
+    sc = scenario_for(tmp_path, HOLD, "tau_body_eta", plants, ports=ports)
+    res = berth("run", sc, "--out", tmp_path / "run", "--run-id", "bad-map", fmu_dir=fmu_dir)
+    assert res.returncode == 2, res.stdout + res.stderr
+    msg = res.stdout + res.stderr
+    assert str(sc) in msg
     assert "current_directoin" in msg and "did you mean 'current_direction'" in msg
 
 
-def test_two_roles_on_one_variable_exit_2(tmp_path, fmu_dir, plants):
-    msg = _bad(tmp_path, fmu_dir, plants, {**GOOD, "y": "pos.north"})
+def test_two_roles_on_one_variable_exit_2(tmp_path, berth_run, plants):
+    msg = _bad(tmp_path, berth_run, plants, {**GOOD, "y": "pos.north"})
     assert "'x' and 'y' are both mapped onto variable 'pos.north'" in msg
 
 
-def test_heading_mapped_to_a_speed_exit_2_naming_both(tmp_path, fmu_dir, plants):
-    msg = _bad(tmp_path, fmu_dir, plants, {**{k: v for k, v in GOOD.items() if k != "u"}, "psi": "vel.surge"})
+def test_heading_mapped_to_a_speed_exit_2_naming_both(tmp_path, berth_run, plants):
+    msg = _bad(tmp_path, berth_run, plants, {**{k: v for k, v in GOOD.items() if k != "u"}, "psi": "vel.surge"})
     assert "vel.surge" in msg and "knot" in msg and "angle" in msg
 
 
-def test_thruster_profile_on_a_tau_plant_exit_2(tmp_path, fmu_dir, plants):
+def test_thruster_profile_on_a_tau_plant_exit_2(tmp_path, berth_run, plants):
     ports = {k: v for k, v in GOOD.items() if k not in ("X", "Y", "N")}
     ports.update({"fx1": "hull.force.surge", "fy1": "hull.force.sway", "fx2": "hull.moment.yaw"})
     sc = scenario_for(tmp_path, HOLD, "tau_body_eta", plants, ports=ports)
     sc.write_text(sc.read_text().replace('inputs = "tau_body"', 'inputs = "thrusters"'))
-    res = berth("run", sc, "--out", tmp_path / "run", "--run-id", "bad-profile", fmu_dir=fmu_dir)
-    assert res.returncode == 2
-    assert "kN.m" in res.stdout and "force" in res.stdout
+    with pytest.raises(PlantConfigError) as err:
+        berth_run(sc, run_id="bad-profile")
+    assert "kN.m" in str(err.value) and "force" in str(err.value)
 
 
-def test_plant_without_initial_state_must_start_at_the_scenario_start(tmp_path, fmu_dir, plants):
+def test_plant_without_initial_state_must_start_at_the_scenario_start(tmp_path, berth_run, plants):
     ports = {k: v for k, v in GOOD.items() if k not in ("x0", "y0", "psi0")}
     # milliampere_open_harbor starts where the FMU does: it docks (see below); station keeping starts elsewhere
-    msg = _bad(tmp_path, fmu_dir, plants, ports, fmu_kind="tau_body_eta_noinit")
+    msg = _bad(tmp_path, berth_run, plants, ports, fmu_kind="tau_body_eta_noinit")
     assert "starts at pose [80.000, 45.000, 3.14159]" in msg and "start.pose is [40, 22, 0.52]" in msg
     assert "no initial-pose parameters" in msg
 
 
 @pytest.mark.slow
-def test_plant_without_initial_state_docks_from_its_own_start(tmp_path, fmu_dir, plants):
+def test_plant_without_initial_state_docks_from_its_own_start(tmp_path, berth_run, plants):
     ports = {k: v for k, v in GOOD.items() if k not in ("x0", "y0", "psi0")}
     sc = scenario_for(tmp_path, DOCK, "tau_body_eta", plants, ports=ports, fmu_kind="tau_body_eta_noinit")
-    out = tmp_path / "run"
-    berth("run", sc, "--out", out, "--run-id", "dock-noinit", fmu_dir=fmu_dir, check_rc=0)
-    s = summary(out)
+    r = berth_run(sc, run_id="dock-noinit")
+    assert r.exit_code == 0, explain(r)
+    assert_no_collision(r)
+    assert_docked(r)
+    s = r.summary
     assert s["docked"] and not s["collided"]
     assert "x0" not in s["plant"]["ports"]
 
 
-def test_current_on_a_plant_without_current_inputs_exit_2(tmp_path, fmu_dir, plants):
+def test_current_on_a_plant_without_current_inputs_exit_2(tmp_path, berth_run, plants):
     ports = {k: v for k, v in GOOD.items() if not k.startswith("current")}
-    msg = _bad(tmp_path, fmu_dir, plants, ports, extra_edit=("[run]", "[environment]\ncurrent_speed = 0.2\n[run]"))
+    msg = _bad(tmp_path, berth_run, plants, ports, extra_edit=("[run]", "[environment]\ncurrent_speed = 0.2\n[run]"))
     assert "current_speed" in msg and "no parameter" in msg
 
 
-def test_missing_required_output_lists_the_fmu_outputs(tmp_path, fmu_dir, plants):
+def test_missing_required_output_lists_the_fmu_outputs(tmp_path, berth_run, plants):
     ports = {k: v for k, v in GOOD.items() if k != "psi"}
-    msg = _bad(tmp_path, fmu_dir, plants, ports)
+    msg = _bad(tmp_path, berth_run, plants, ports)
     assert "required role 'psi'" in msg and "pos.heading" in msg
 
 
-def test_scenario_factor_overrides_the_declared_unit(tmp_path, fmu_dir, plants):
+def test_scenario_factor_overrides_the_declared_unit(tmp_path, berth_run, plants):
     """An explicit factor wins over the FMU's unit: a heading read as radians starts 57x off, exit 2."""
     sc = scenario_for(tmp_path, HOLD, "tau_body_eta", plants)
     sc.write_text(sc.read_text().replace('psi = "pos.heading"', 'psi = { variable = "pos.heading", factor = 1.0 }'))
-    res = berth("run", sc, "--out", tmp_path / "run", "--run-id", "bad-factor", fmu_dir=fmu_dir)
-    assert res.returncode == 2 and "start.pose" in res.stdout
+    with pytest.raises(PlantConfigError, match=r"start\.pose"):
+        berth_run(sc, run_id="bad-factor")
 
 
-def test_model_exchange_only_fmu_is_refused_saying_what_it_offers(tmp_path, fmu_dir, built_fmus):
+def test_model_exchange_only_fmu_is_refused_saying_what_it_offers(tmp_path, berth_run, built_fmus):
     """A model-exchange export (the same FMU with its CoSimulation element turned into ModelExchange)."""
     import re
     import zipfile
@@ -225,6 +237,5 @@ def test_model_exchange_only_fmu_is_refused_saying_what_it_offers(tmp_path, fmu_
                 data = data.replace(b"</CoSimulation>", b"</ModelExchange>")
             zout.writestr(item, data)
     sc = write_scenario(tmp_path / "me.toml", HOLD, {"[vessel]\n": f'[vessel]\nfmu = "{me}"\n'})
-    res = berth("run", sc, "--out", tmp_path / "run", "--run-id", "me-only", fmu_dir=fmu_dir)
-    assert res.returncode == 2
-    assert "offers model exchange but not co-simulation" in res.stdout
+    with pytest.raises(PlantConfigError, match="offers model exchange but not co-simulation"):
+        berth_run(sc, run_id="me-only")
