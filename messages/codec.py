@@ -6,6 +6,15 @@ schema version, the type, that every field without a default is present, that no
 the type of every field, that every number is finite, and the shape of every array. Anything else is a
 ``MessageError`` naming the key: receivers log it and go on (``safe_decode``), they never crash.
 
+Input limits. The payload's size is checked before any JSON is parsed (``MAX_MESSAGE_BYTES`` for every message
+type, ``MAX_RUN_INFO_BYTES`` for the scenario a participant fetches), so a huge payload costs a length check.
+Nesting is bounded at ``MAX_DEPTH`` without a scan of every payload (which would cost a normal state or command
+~5% of its decode): the C parser's own recursion guard turns a payload nested hundreds of levels deep into a
+``MessageError`` (a 200,000-deep list used to raise RecursionError in every receiver); below that, a typed
+field only takes values of its declared shape, and the free-form fields (``Any``: event data, plan stats, the
+scenario, the plant's interface) are checked to nest at most ``MAX_DEPTH`` levels. Recording segments
+(``rrd/<role>``, bytes, not JSON) have their own bound, ``MAX_SEGMENT_BYTES``.
+
 Speed (a state and a command cross the bus every step): each message class is compiled once into a list of
 per-field checkers (``_spec``), with fast paths for the common exact types (float, int, str, bool, a list of
 3 floats, a dict of floats). A fast path only accepts values the general checker ``_check`` would return
@@ -27,7 +36,7 @@ import numpy as np
 from .errors import MessageError
 from .types import SCHEMA_VERSION
 
-__all__ = ["encode", "decode", "safe_decode", "to_wire", "from_wire"]
+__all__ = ["encode", "decode", "safe_decode", "to_wire", "from_wire", "size_limit", "MAX_MESSAGE_BYTES", "MAX_RUN_INFO_BYTES", "MAX_DEPTH", "MAX_SEGMENT_BYTES"]
 
 T = TypeVar("T")
 _log = logging.getLogger("berth.messages")
@@ -41,6 +50,55 @@ def _reject_constant(name: str) -> float:
 # whenever an argument differs from its default)
 _ENCODER = json.JSONEncoder(allow_nan=False, separators=(",", ":"))
 _DECODER = json.JSONDecoder(parse_constant=_reject_constant)
+
+MAX_MESSAGE_BYTES = 1 << 20
+"""1 MiB: the largest payload ``decode`` accepts for any message type but ``RunInfo``, plans included.
+Measured on every shipped scenario (each message of a run, before decoding): the largest plan is 18,657 B
+(``limitation_local_optimum``, milliAmpere, method B, 61 samples; ``clipper_open_harbor``'s are 9,227 B),
+states and commands are under 300 B, events under 1 kB, an ``Obstacles`` message 533 B. Ten times the largest
+plan (187 kB) is below 1 MiB, so a plan needs no limit of its own: 1 MiB holds a plan of ~3,400 samples
+(``planner.intervals`` up to ~3,400) and an ``Obstacles`` message at the scenario limits (200 obstacles of 64
+vertices, ~0.7 MB)."""
+MAX_RUN_INFO_BYTES = 32 << 20
+"""32 MiB: ``RunInfo``, the validated scenario a participant fetches. A scenario file is at most 1 MiB
+(``messages.scenario.MAX_SCENARIO_FILE_BYTES``; its JSON is at most ~3x that: ``1`` becomes ``1.0``), and a
+scenario at every count limit of ``messages.scenario`` (2,000 harbor vertices, 200 obstacles of 64 vertices
+with 1,000 path points each) is at most ~16 MB of JSON with every number at full length, so every scenario
+that validates can be served."""
+MAX_DEPTH = 64
+"""Arrays and objects nested deeper than this are refused. The deepest message Berth sends is a ``RunInfo``
+(run -> scenario -> obstacles -> obstacle -> path -> point: 6 levels); 64 is ten times that and far below
+Python's recursion limit (1000), which the JSON parser, the encoder and every later walk of a value share."""
+MAX_SEGMENT_BYTES = 256 << 20
+"""256 MiB: the largest recording segment (``rrd/<role>``, raw bytes) the orchestrator stores. A segment is
+10 s of sim time of one process's Rerun stream (measured on the shipped scenarios: at most ~60 kB; a
+participant that logs images or point clouds makes several MB), so this only stops a runaway or hostile
+sender from filling the run's disk one message at a time; Zenoh has already reassembled the message in
+memory when it arrives, so the memory bound is Zenoh's own ``transport/link/rx/max_message_size``."""
+
+_SIZE_LIMITS = {"run": MAX_RUN_INFO_BYTES}
+"""Message TYPE -> payload limit where it is not ``MAX_MESSAGE_BYTES``."""
+
+
+def size_limit(cls: type) -> int:
+    """The largest payload (bytes) ``decode`` accepts for message class ``cls``."""
+    return _SIZE_LIMITS.get(cls.TYPE, MAX_MESSAGE_BYTES)
+
+
+def _deeper_than(value: Any, limit: int) -> bool:
+    """Whether decoded JSON ``value`` (a list or dict) nests more than ``limit`` levels (iterative: no recursion,
+    stops at the first level past the limit)."""
+    stack = [(value, 1)]
+    while stack:
+        v, depth = stack.pop()
+        if depth > limit:
+            return True
+        for child in (v.values() if type(v) is dict else v):
+            t = type(child)
+            if t is dict or t is list:
+                stack.append((child, depth + 1))
+    return False
+
 
 _SCALARS = frozenset({float, int, str, bool, type(None)})
 """Exact types ``_plain`` returns unchanged."""
@@ -199,8 +257,30 @@ def _fast_element(hint: Any) -> Callable[[Any], Any] | None:
 Checker = Callable[[str, Any], Any]
 
 
+def _free_form(hint: Any) -> bool:
+    """Whether values of ``hint`` may nest freely (it is or holds ``Any``)."""
+    return hint is Any or any(_free_form(a) for a in typing.get_args(hint))
+
+
 def _compile(name: str, hint: Any, shape: tuple | None) -> Checker:
-    """``(key, value) -> value`` with the result and the errors of ``_check(key, name, hint, value, shape)``."""
+    """``(key, value) -> value`` with the result and the errors of ``_check(key, name, hint, value, shape)``;
+    a free-form field's value (``Any`` inside) must nest at most MAX_DEPTH levels, the message's own level
+    included."""
+    check = _compile_typed(name, hint, shape)
+    if not _free_form(hint):
+        return check
+
+    def bounded(key: str, value: Any) -> Any:
+        out = check(key, value)
+        if out and (type(out) is dict or type(out) is list) and _deeper_than(out, MAX_DEPTH - 1):
+            raise MessageError(key, f"field {name!r} is nested deeper than {MAX_DEPTH}")
+        return out
+
+    return bounded
+
+
+def _compile_typed(name: str, hint: Any, shape: tuple | None) -> Checker:
+    """``_compile`` without the depth bound of free-form values."""
 
     def general(key: str, value: Any) -> Any:
         return _check(key, name, hint, value, shape)
@@ -213,7 +293,7 @@ def _compile(name: str, hint: Any, shape: tuple | None) -> Checker:
         inner = [a for a in args if a is not type(None)]
         if type(None) not in args or len(inner) != 1:
             return general
-        check_inner = _compile(name, inner[0], shape)
+        check_inner = _compile_typed(name, inner[0], shape)
         return lambda key, value: None if value is None else check_inner(key, value)
     fast = _fast_element(hint)
     if fast is not None:
@@ -328,7 +408,14 @@ def from_wire(data: Any, cls: type[T], key: str) -> T:
 
 
 def decode(payload: bytes | bytearray | memoryview | str, cls: type[T], key: str) -> T:
-    """Decode one message of type ``cls`` received on ``key``; raises MessageError on anything malformed."""
+    """Decode one message of type ``cls`` received on ``key``; raises MessageError on anything malformed, on a
+    payload over the type's size limit (``size_limit``, checked before parsing) and on one nested deeper than
+    MAX_DEPTH."""
+    n = len(payload)
+    limit = _SIZE_LIMITS.get(cls.TYPE, MAX_MESSAGE_BYTES)
+    if n > limit:
+        raise MessageError(key, f"payload of {n} bytes is over the limit of {limit} bytes for {cls.TYPE!r} "
+                                "messages")
     try:
         text = payload if isinstance(payload, str) else bytes(payload).decode()
         if text.startswith("\ufeff"):  # as json.loads does
@@ -336,6 +423,8 @@ def decode(payload: bytes | bytearray | memoryview | str, cls: type[T], key: str
         data = _DECODER.decode(text)
     except (UnicodeDecodeError, ValueError) as exc:
         raise MessageError(key, f"not valid JSON: {exc}") from None
+    except RecursionError:  # the parser's guard: hundreds of levels deep, far past MAX_DEPTH
+        raise MessageError(key, f"nested deeper than {MAX_DEPTH}") from None
     return from_wire(data, cls, key)
 
 
