@@ -11,11 +11,18 @@ message names the file, the key and the fix, e.g.::
 The validated scenario travels to the participants as plain data (``scenario_to_dict``) on the run's
 ``scenario`` queryable, so a participant on another host needs only the run id and an endpoint.
 
+Limits (``MAX_*`` below) are checked first, on the raw data, before any conversion or geometry: the file's size
+before it is parsed, then the number of harbor vertices, obstacles, vertices per obstacle and path points per
+moving obstacle. They are far above anything shipped and keep a scenario's validation (shapely) and every
+participant's per-step geometry bounded; ``scenario_from_dict`` applies them too, so a scenario received over
+the bus is held to the same limits.
+
 Units: metres, seconds, radians for poses (eta = [x north, y east, psi]), degrees where a key says ``_deg``.
 """
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import tomllib
 import types
@@ -43,6 +50,11 @@ __all__ = [
     "Scenario",
     "load_scenario",
     "scenario_from_dict",
+    "MAX_SCENARIO_FILE_BYTES",
+    "MAX_HARBOR_VERTICES",
+    "MAX_OBSTACLES",
+    "MAX_OBSTACLE_VERTICES",
+    "MAX_PATH_POINTS",
     "scenario_to_dict",
     "with_overrides",
 ]
@@ -63,6 +75,18 @@ PLANT_PLACES = ("auto", "in_process", "process")
 
 Point = tuple[float, float]
 Pose = tuple[float, float, float]
+
+MAX_SCENARIO_FILE_BYTES = 1 << 20
+"""1 MiB: the largest scenario file ``load_scenario`` reads (checked before parsing). The shipped scenarios are
+under 4 kB; a file at every count limit below with short numbers fits."""
+MAX_HARBOR_VERTICES = 2_000
+"""Vertices of ``harbor.polygon`` (shipped: 4; a detailed chart outline of a real harbor: a few hundred)."""
+MAX_OBSTACLES = 200
+"""Entries of ``[[obstacles]]`` (shipped: at most 4)."""
+MAX_OBSTACLE_VERTICES = 64
+"""Vertices of one obstacle's (convex) polygon (shipped: 4)."""
+MAX_PATH_POINTS = 1_000
+"""Points of one moving obstacle's ``path`` (shipped: at most 14)."""
 
 
 @dataclass(frozen=True)
@@ -316,41 +340,69 @@ def _type_name(hint: Any) -> str:
     return str(hint)
 
 
-def _convert(src: str, key: str, hint: Any, value: Any) -> Any:
+@functools.lru_cache(maxsize=None)
+def _shape(hint: Any) -> tuple[Any, tuple, bool]:
+    """typing's origin and args of ``hint`` (computed once per hint), and whether it is a tuple of floats."""
     origin, args = typing.get_origin(hint), typing.get_args(hint)
-    bad = ScenarioError(f"{src}: {key} must be {_type_name(hint)}, got {value!r}")
+    return origin, args, origin is tuple and bool(args) and all(a is float for a in args)
+
+
+def _number(value: Any) -> float | None:
+    """``value`` as a finite float if it is a plain int or float, else None."""
+    t = type(value)
+    if t is float:
+        return value if math.isfinite(value) else None
+    if t is int:
+        try:
+            return float(value)
+        except OverflowError:
+            return None
+    return None
+
+
+def _convert(src: str, key: str, hint: Any, value: Any) -> Any:
+    if hint is float:
+        x = _number(value)
+        if x is not None:
+            return x
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{src}: {key} must be {_type_name(hint)}, got {value!r}")
+        raise ScenarioError(f"{src}: {key} must be a finite number, got {value!r}")
+    origin, args, floats = _shape(hint)
+
+    def bad() -> ScenarioError:  # built only when raised: conversion is per vertex
+        return ScenarioError(f"{src}: {key} must be {_type_name(hint)}, got {value!r}")
+
     if origin in (typing.Union, types.UnionType):
         inner = [a for a in args if a is not type(None)][0]
         return _convert(src, key, inner, value)
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise bad
-        if not math.isfinite(value):
-            raise ScenarioError(f"{src}: {key} must be a finite number, got {value!r}")
-        return float(value)
     if hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise bad
+            raise bad()
         return value
     if hint is str:
         if not isinstance(value, str):
-            raise bad
+            raise bad()
         return value
     if hint is bool:
         if not isinstance(value, bool):
-            raise bad
+            raise bad()
         return value
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
-            raise bad
+            raise bad()
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(src, f"{key}[{i}]", args[0], v) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ScenarioError(f"{src}: {key} must have {len(args)} elements, got {len(value)}: {value!r}")
+        if floats:  # a point or a pose, the common case: no call per number
+            xs = [_number(v) for v in value]
+            if None not in xs:
+                return tuple(xs)
         return tuple(_convert(src, f"{key}[{i}]", a, v) for i, (a, v) in enumerate(zip(args, value)))
     if origin is dict:
         if not isinstance(value, dict):
-            raise bad
+            raise bad()
         return {str(k): _convert(src, f"{key}.{k}", args[1], v) for k, v in value.items()}
     if hint is PortConfig and isinstance(value, str):
         return PortConfig(variable=value)
@@ -579,13 +631,48 @@ def _validate(sc: Scenario) -> Scenario:
 
 
 # ---------------------------------------------------------------------------------------------------------
+# Limits (on the raw data, before anything else)
+# ---------------------------------------------------------------------------------------------------------
+def _count_limit(src: str, key: str, what: str, value: Any, limit: int, name: str, fix: str) -> None:
+    if isinstance(value, (list, tuple)) and len(value) > limit:
+        raise ScenarioError(f"{src}: {key} has {len(value):,} {what}; the limit is {limit:,} "
+                            f"(messages.scenario.{name}): {fix}")
+
+
+def _check_limits(src: str, data: dict[str, Any]) -> None:
+    """The count limits on plain data; malformed data is left to ``_build`` (it says what is wrong)."""
+    harbor = data.get("harbor")
+    if isinstance(harbor, dict):
+        _count_limit(src, "harbor.polygon", "vertices", harbor.get("polygon"), MAX_HARBOR_VERTICES,
+                     "MAX_HARBOR_VERTICES", "simplify the outline (vertices closer than the hull's size add nothing)")
+    obstacles = data.get("obstacles")
+    _count_limit(src, "obstacles", "entries", obstacles, MAX_OBSTACLES, "MAX_OBSTACLES",
+                 "merge neighbouring obstacles")
+    if isinstance(obstacles, (list, tuple)):
+        for k, ob in enumerate(obstacles):
+            if not isinstance(ob, dict):
+                continue
+            _count_limit(src, f"obstacles[{k}].polygon", "vertices", ob.get("polygon"), MAX_OBSTACLE_VERTICES,
+                         "MAX_OBSTACLE_VERTICES", "simplify it, or split it into several convex obstacles")
+            _count_limit(src, f"obstacles[{k}].path", "points", ob.get("path"), MAX_PATH_POINTS,
+                         "MAX_PATH_POINTS", "sample the path more coarsely (it is interpolated linearly)")
+
+
+# ---------------------------------------------------------------------------------------------------------
 # Public entry points
 # ---------------------------------------------------------------------------------------------------------
 def scenario_from_dict(data: dict[str, Any], source: str = "<scenario>") -> Scenario:
-    """Build and validate a Scenario from plain data (as read from TOML or received over the bus)."""
+    """Build and validate a Scenario from plain data (as read from TOML or received over the bus); the limits
+    (``MAX_*``) are checked first."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: a scenario must be a table, got {type(data).__name__}")
     data = dict(data)
     data.pop("source", None)
-    sc = _build(source, "", Scenario, data)
+    _check_limits(source, data)
+    try:
+        sc = _build(source, "", Scenario, data)
+    except RecursionError:
+        raise ScenarioError(f"{source}: a value is nested too deeply to be a scenario key") from None
     return _validate(replace(sc, source=source))
 
 
@@ -596,9 +683,21 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: no such scenario file")
     try:
         with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+            raw = fh.read(MAX_SCENARIO_FILE_BYTES + 1)  # never more than the limit, whatever the file does
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file: {exc.strerror or exc}") from None
+    if len(raw) > MAX_SCENARIO_FILE_BYTES:
+        size = max(path.stat().st_size, len(raw))
+        raise ScenarioError(f"{path}: the scenario file is {size:,} bytes; the limit is {MAX_SCENARIO_FILE_BYTES:,} "
+                            "bytes (1 MiB, messages.scenario.MAX_SCENARIO_FILE_BYTES): is it a scenario?")
+    try:
+        data = tomllib.loads(raw.decode())
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not valid TOML: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(f"{path}: not valid TOML for a scenario: arrays or tables nested too deeply") from None
     return scenario_from_dict(data, str(path))
 
 
