@@ -37,6 +37,7 @@ from shapely.geometry import Polygon
 
 from fmus.params import load_vessel
 from messages.bus import Bus, ZenohOptions, free_tcp_endpoint
+from messages.codec import MAX_SEGMENT_BYTES
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
 from messages.recording import (ENTITY, Recorder, default_blueprint, file_sink, merge_segments,
@@ -62,6 +63,9 @@ __all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_I
 EXIT_REACHED, EXIT_NOT_REACHED, EXIT_BAD_INPUT, EXIT_FAILURE = 0, 1, 2, 3
 RESEND_S = 1.0
 """Wall seconds between re-sends of an unanswered state (participants answer duplicates idempotently)."""
+IGNORED_LOG_FIRST = 3
+"""Ignored commands logged in full per reason (then one line every IGNORED_LOG_EVERY, and a count at the end)."""
+IGNORED_LOG_EVERY = 100
 
 _log = logging.getLogger("berth.orchestrator")
 
@@ -109,7 +113,10 @@ class _Collector:
             _log.error("rejected recording segment on %s: bad attachment", key)
             return
         role, seq, final = meta
-        if payload:
+        if len(payload) > MAX_SEGMENT_BYTES:
+            _log.error("rejected recording segment %d of %s on %s: %d bytes, over the limit of %d bytes "
+                       "(messages.codec.MAX_SEGMENT_BYTES)", seq, role, key, len(payload), MAX_SEGMENT_BYTES)
+        elif payload:
             (self.parts_dir / f"{role}-{seq:05d}.rrd").write_bytes(payload)
         if final:
             with self.cond:
@@ -122,6 +129,37 @@ class _Collector:
             while not set(roles) <= self.final and time.monotonic() < deadline:
                 self.cond.wait(0.05)
             return sorted(set(roles) - self.final)
+
+
+class _Ignored:
+    """Commands the orchestrator ignores (incomplete, unknown roles, non-finite, for another step), by reason:
+    the first IGNORED_LOG_FIRST of a reason are logged in full, then one line every IGNORED_LOG_EVERY with the
+    count; ``final`` logs the counts at the end of the run. The first of each reason is also a run event
+    (``bad_message``), whose ``data.count`` ``final`` brings up to date for the summary."""
+
+    def __init__(self):
+        self.counts: dict[str, int] = {}
+        self.events: dict[str, dict] = {}
+        """Reason -> its recorded event (a dict of the run's ``events``)."""
+
+    def note(self, reason: str, detail: str) -> bool:
+        """Count and log one ignored command; True for the first of its reason."""
+        n = self.counts[reason] = self.counts.get(reason, 0) + 1
+        if n <= IGNORED_LOG_FIRST:
+            _log.warning("ignored a command (%s): %s%s", reason, detail,
+                         f"; further ones are counted (a line every {IGNORED_LOG_EVERY})" if n == IGNORED_LOG_FIRST
+                         else "")
+        elif n % IGNORED_LOG_EVERY == 0:
+            _log.warning("ignored %d commands (%s) so far; the latest: %s", n, reason, detail)
+        return n == 1
+
+    def final(self) -> None:
+        if not self.counts:
+            return
+        _log.warning("ignored commands during the run: %s",
+                     ", ".join(f"{n} {reason}" for reason, n in sorted(self.counts.items())))
+        for reason, ev in self.events.items():
+            ev.setdefault("data", {})["count"] = self.counts[reason]
 
 
 class _Series:
@@ -264,6 +302,9 @@ class _Run:
         self.started_wall = time.monotonic()
         self.sim_wall = 0.0
         self.track_from = 0
+        self.ignored = _Ignored()
+        self._inputs: frozenset[str] | None = None
+        """The plant's input roles as a set (once the plant is open)."""
 
     # -- events -----------------------------------------------------------------------------------
     def event(self, kind: str, message: str = "", source: str = "orchestrator", publish: bool = True, **data):
@@ -410,31 +451,39 @@ class _Run:
         self.journal.recorded(hi)
 
     def wait_command(self, st: VesselState) -> ThrusterCommand:
-        """Lockstep: block until command ``st.step`` arrives; resend the state while waiting."""
-        waited = 0.0
-        deadline = self.sc.run.step_timeout_s
+        """Lockstep: block until a valid command for ``st.step`` arrives; re-send the state every RESEND_S while
+        waiting. Wall-clock deadlines: other messages (events, ignored commands) delay neither the re-send nor
+        the stall."""
+        start = time.monotonic()
+        resend, deadline = start + RESEND_S, start + self.sc.run.step_timeout_s
         while True:
-            try:
-                item = self.inbox.get(timeout=RESEND_S)
-            except queue.Empty:
-                waited += RESEND_S
+            now = time.monotonic()
+            if now >= resend:
                 self.supervisor.check_processes()
-                if waited >= deadline:
+                if now >= deadline:
                     waiting_plan = "planner" in self.sc.roles and st.step % self.sc.steps_per_plan == 0
                     raise ParticipantStalled(
                         "planner" if waiting_plan else "controller",
-                        f"controller sent no command for step {st.step} within {deadline:.0f} s (run.step_timeout_s)"
+                        f"controller sent no command for step {st.step} within {self.sc.run.step_timeout_s:.0f} s "
+                        "(run.step_timeout_s)"
                         + ("; it waits for the planner's plan of this step: is a solve hanging?" if waiting_plan else ""))
                 self.bus.publish(self.bus.keys.state, st)
+                resend = now + RESEND_S
                 continue
-            cmd = self._handle(item)
-            if cmd is not None and cmd.step == st.step:
+            try:
+                item = self.inbox.get(timeout=resend - now)
+            except queue.Empty:
+                continue
+            cmd = self._handle(item, awaited=st.step)
+            if cmd is not None:
                 return cmd
 
-    def _handle(self, item) -> ThrusterCommand | None:
+    def _handle(self, item, awaited: int | None = None) -> ThrusterCommand | None:
+        """One inbox item: an event is recorded, a loss raised, a command returned if it is one to apply now
+        (``_accept``; ``awaited``: the step a lockstep wait is for, or in realtime the present step)."""
         kind = item[0]
         if kind == "command":
-            return item[1]
+            return self._accept(item[1], awaited)
         if kind == "lost":
             _, role, reason = item
             if role == "plant":
@@ -445,24 +494,65 @@ class _Run:
             self._record_event(ev)
         return None
 
+    def _accept(self, cmd: ThrusterCommand, awaited: int | None) -> ThrusterCommand | None:
+        """``cmd`` if it is to be applied: every input role of the plant and no other, finite values, and the
+        awaited step (lockstep) or not a future one (realtime). Anything else is ignored, never fatal: logged
+        with a rate limit and recorded once per reason (``_Ignored``). A repeat of a command already applied
+        (the controller answers a re-sent state again) is expected and ignored silently."""
+        if self._inputs is None:
+            self._inputs = frozenset(self.plant.interface.commands)
+        values = cmd.values
+        if values.keys() != self._inputs:
+            names = self.plant.interface.commands
+            missing = [n for n in names if n not in values]
+            if missing:
+                return self._ignore("incomplete", f"the command for step {cmd.step} lacks {', '.join(missing)}")
+            return self._ignore("unknown_roles", f"the command for step {cmd.step} has unknown role(s) "
+                                f"{', '.join(sorted(set(values) - self._inputs))} (the plant's inputs: "
+                                f"{', '.join(names)})")
+        if not all(map(math.isfinite, values.values())):
+            bad = sorted(n for n, v in values.items() if not math.isfinite(v))
+            return self._ignore("non_finite", f"the command for step {cmd.step} is not finite in {', '.join(bad)}")
+        realtime = self.pace != "lockstep"
+        if awaited is not None and (cmd.step <= awaited if realtime else cmd.step == awaited):
+            return cmd
+        u = self.series.u
+        if 0 <= cmd.step < len(u) and u[cmd.step] == self.command_vector(cmd):
+            return None  # a repeat of what was applied at that step
+        if awaited is None:
+            want = f"no command is awaited at step {self.k} (between control instants)"
+        elif realtime:
+            want = f"the run is at step {awaited}"
+        else:
+            want = f"the awaited step is {awaited}"
+        if 0 <= cmd.step < len(u):
+            want += f"; step {cmd.step} was applied with other values"
+        return self._ignore("wrong_step", f"a command for step {cmd.step}: {want}")
+
+    def _ignore(self, reason: str, detail: str) -> None:
+        if self.ignored.note(reason, detail):
+            key = self.bus.keys.command if self.bus is not None else "command"
+            self.event("bad_message", f"ignored a command on {key}: {detail} (the count is in run.log)",
+                       publish=False, reason=reason, key=key)
+            self.ignored.events[reason] = self.events[-1]
+        return None
+
     def drain(self) -> ThrusterCommand | None:
-        """Realtime: the newest command in the inbox (events recorded, losses raised)."""
+        """Realtime: the newest command in the inbox (events recorded, losses raised, bad commands ignored)."""
         latest = None
         while True:
             try:
                 item = self.inbox.get_nowait()
             except queue.Empty:
                 return latest
-            cmd = self._handle(item)
+            cmd = self._handle(item, awaited=self.k)
             if cmd is not None and (latest is None or cmd.step >= latest.step):
                 latest = cmd
 
     def command_vector(self, cmd: ThrusterCommand) -> list[float]:
-        names = self.plant.interface.commands
-        missing = [n for n in names if n not in cmd.values]
-        if missing:
-            raise CoSimError(f"command for step {cmd.step} lacks {', '.join(missing)}")
-        return [float(cmd.values[n]) for n in names]
+        """The plant's inputs in order from an accepted command (``_accept`` checked it has every role)."""
+        values = cmd.values
+        return [float(values[n]) for n in self.plant.interface.commands]
 
     # -- the loop ---------------------------------------------------------------------------------
     def loop(self) -> None:
@@ -898,6 +988,7 @@ def _finish(run: _Run, wall_start: float) -> None:
         run.flush_series()
     except Exception:
         _log.exception("error while flushing the recording")
+    run.ignored.final()  # the counts of ignored commands, into run.log and the bad_message events
     summary = run.summary(time.monotonic() - wall_start)
     try:
         run.recorder.close()
