@@ -4,7 +4,10 @@ the step watchdog.
 Protocol (one request and one reply per step; ``messages.types.PlantStep`` / ``PlantSample``):
 
 1. After the plant participant is alive, the orchestrator sends ``PlantStep(step=0, advance=False)``; the plant
-   answers ``PlantSample`` 0: its outputs at the start and its resolved interface (or ``error``: exit 2).
+   answers ``PlantSample`` 0: its outputs at the start and its resolved interface (or ``error``: exit 2). The
+   participant opens its FMU after it joined, so sample 0 may take as long as loading the FMU (up to
+   ``run.startup_timeout_s``), and a plant process that dies before sample 0 (a crash while loading its FMU) is a
+   bad FMU too: exit 2, ``bad_fmu``, naming the FMU and pointing at plant.log.
 2. Step k: ``PlantStep(step=k, t, h, inputs)`` on ``plant/step``; the plant sets the inputs, advances from t by
    h and answers ``PlantSample`` k + 1 on ``plant/sample``. An unanswered request is re-sent every second;
    the plant answers a repeated request with the same sample, so a lost message delays a run, never changes it.
@@ -72,29 +75,46 @@ class RemotePlant:
         bus.subscribe(bus.keys.plant_sample, PlantSample, self._q.put)
 
     def start(self, supervisor) -> None:
-        """Ask for sample 0; PlantConfigError if the plant participant could not open its FMU."""
+        """Ask for sample 0; PlantConfigError (exit 2) if the plant participant could not open its FMU, or died
+        before it answered (a crash while loading the FMU)."""
         self.supervisor = supervisor
-        smp = self._request(PlantStep(step=0, t=0.0, h=0.0, inputs={}, advance=False), want=0)
+        try:
+            smp = self._request(PlantStep(step=0, t=0.0, h=0.0, inputs={}, advance=False), want=0,
+                                timeout_s=max(self.timeout_s, self.sc.run.startup_timeout_s))
+        except PlantLost as exc:
+            if not getattr(exc, "died", False):
+                raise
+            hd = supervisor.participants.get("plant")
+            log = f"; see {hd.log_path}" if hd is not None and hd.log_path else ""
+            raise PlantConfigError(
+                f"{self.sc.source or '<scenario>'}: FMU {self.path}: the plant participant died while loading or "
+                f"instantiating it, before its first sample ({supervisor.why_lost('plant')}): a broken FMU binary?"
+                f"{log}") from None
         if smp.interface:
             self.interface.description = dict(smp.interface)
 
-    def _request(self, req: PlantStep, want: int) -> PlantSample:
+    def _request(self, req: PlantStep, want: int, timeout_s: float | None = None) -> PlantSample:
         self.bus.publish(self.bus.keys.plant_step, req)
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
         t0 = time.monotonic()
         resend = t0 + RESEND_S
         while True:
             now = time.monotonic()
-            if now - t0 > self.timeout_s:
+            if now - t0 > timeout_s:
                 self.supervisor.kill("plant")
-                raise PlantLost("plant", f"the plant did not answer step {req.step} within {self.timeout_s:g} s "
-                                         "(run.step_timeout_s): is the FMU hanging in doStep? The plant process was killed")
+                which = "run.step_timeout_s" if timeout_s == self.timeout_s else "run.startup_timeout_s"
+                doing = "in doStep" if req.advance else "while loading or initialising"
+                raise PlantLost("plant", f"the plant did not answer step {req.step} within {timeout_s:g} s "
+                                         f"({which}): is the FMU hanging {doing}? The plant process was killed")
             try:
                 smp = self._q.get(timeout=POLL_S)
             except queue.Empty:
                 hd = self.supervisor.participants.get("plant")
                 if hd is not None and (not hd.alive or (hd.process is not None and hd.process.poll() is not None)):
-                    raise PlantLost("plant", f"the plant participant was lost at step {req.step}: "
-                                             f"{self.supervisor.why_lost('plant')}")
+                    lost = PlantLost("plant", f"the plant participant was lost at step {req.step}: "
+                                              f"{self.supervisor.why_lost('plant')}")
+                    lost.died = True
+                    raise lost
                 if now >= resend:
                     self.bus.publish(self.bus.keys.plant_step, req)
                     resend = now + RESEND_S

@@ -13,14 +13,24 @@ nowhere else. The FMI version's own call sequence sits behind a small backend pe
 Every FMI call goes through ``FmuPlant._call``, which turns a failing status into a ``PlantError`` naming
 the FMU, the function, the sim time, the status and the FMU's own last log messages. A model-exchange-only
 FMU is refused with a ``PlantConfigError`` saying what it offers.
+
+Loading (``setup``) fails with a ``PlantConfigError`` (exit 2) naming the FMU file and what failed: its shared
+library cannot be loaded (missing for this platform, not a library, truncated: checked before the loader maps
+it, since mapping a truncated ELF file past its end kills the process with SIGBUS; missing FMI functions), or
+the FMU creates no instance (e.g. a pythonfmu FMU whose Python code fails to import). Most FMUs say why an
+instantiation failed only with debug logging on, so a silent failure is retried once with it on, and the
+FMU's own messages are part of the error.
 """
 from __future__ import annotations
 
 import collections
+import contextlib
 import ctypes
 import logging
 import math
+import os
 import shutil
+import struct
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -80,7 +90,8 @@ class _Logger:
         self.recent: collections.deque[str] = collections.deque(maxlen=8)
 
     def __call__(self, status: int, category: bytes | None, message: bytes | None) -> None:
-        text = (message or b"").decode("utf-8", "replace").strip()
+        text = " ".join(line.strip() for line in (message or b"").decode("utf-8", "replace").splitlines()
+                        if line.strip())  # one line: it ends up in a one-line error message
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         self.recent.append(f"[{label}] {text}")
         (_fmu_log.warning if status >= 1 else _fmu_log.debug)("%s: [%s] %s", self.name, label, text)
@@ -92,11 +103,23 @@ class _Logger:
 class _Backend:
     """The version-specific call sequence of one FMU instance."""
 
+    INSTANTIATE = "fmi2Instantiate"
+    """The FMI function that creates an instance (for messages)."""
+
     def __init__(self, md, unzip: Path, instance_name: str, log: _Logger):
         self.md, self.unzip, self.log = md, unzip, log
         self.instance_name = instance_name
 
-    def instantiate(self) -> None: ...
+    def library(self) -> Path:
+        """The shared library fmpy loads (FMI 1.0 and 2.0 layout; FMI 3.0 overrides)."""
+        from fmpy import platform, sharedLibraryExtension
+
+        return self.unzip / "binaries" / platform / (self.md.coSimulation.modelIdentifier + sharedLibraryExtension)
+
+    def load(self) -> None:
+        """Load the shared library and its FMI functions (fmpy's FMU object)."""
+
+    def instantiate(self, logging_on: bool = False) -> None: ...
     def start(self, start_time: float, parameters: list[tuple[int, float]]) -> None: ...
     def set(self, vrs: list[int], values: list[float]) -> None: ...
     def get(self, vrs: list[int]) -> list[float]: ...
@@ -178,17 +201,23 @@ crashes the host when ctypes reads it: they return fmiStatus, an int."""
 
 
 class _Fmi1(_RealBackend):
-    def instantiate(self) -> None:
+    INSTANTIATE = "fmiInstantiateSlave"
+
+    def load(self) -> None:
         from fmpy import fmi1
 
         self.fmu = self._slave(fmi1.FMU1Slave)
-        self._callbacks = _callbacks(fmi1, step_finished=True, log=self.log)
-        self.fmu.instantiate(functions=self._callbacks)
         self._fmi_set, self._fmi_get = self.fmu.fmi1SetReal, self.fmu.fmi1GetReal
         for fn in _FMI1_STATUS_FUNCTIONS:
             f = self.fmu._functions.get(fn)
             if f is not None:
                 f.restype = ctypes.c_int
+
+    def instantiate(self, logging_on: bool = False) -> None:
+        from fmpy import fmi1
+
+        self._callbacks = _callbacks(fmi1, step_finished=True, log=self.log)
+        self.fmu.instantiate(functions=self._callbacks, loggingOn=logging_on)
         if not self.fmu.component:
             raise FMICallException(function="fmiInstantiateSlave", status=3)
 
@@ -199,13 +228,17 @@ class _Fmi1(_RealBackend):
 
 
 class _Fmi2(_RealBackend):
-    def instantiate(self) -> None:
+    def load(self) -> None:
         from fmpy import fmi2
 
         self.fmu = self._slave(fmi2.FMU2Slave)
-        self._callbacks = _callbacks(fmi2, step_finished=False, log=self.log)
-        self.fmu.instantiate(callbacks=self._callbacks)
         self._fmi_set, self._fmi_get = self.fmu.fmi2SetReal, self.fmu.fmi2GetReal
+
+    def instantiate(self, logging_on: bool = False) -> None:
+        from fmpy import fmi2
+
+        self._callbacks = _callbacks(fmi2, step_finished=False, log=self.log)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
 
     def start(self, start_time, parameters):
         self.fmu.setupExperiment(None, start_time)
@@ -216,12 +249,22 @@ class _Fmi2(_RealBackend):
 
 
 class _Fmi3(_Backend):
-    def instantiate(self) -> None:
+    INSTANTIATE = "fmi3InstantiateCoSimulation"
+
+    def library(self) -> Path:
+        from fmpy import platform_tuple, sharedLibraryExtension
+
+        return (self.unzip / "binaries" / platform_tuple
+                / (self.md.coSimulation.modelIdentifier + sharedLibraryExtension))
+
+    def load(self) -> None:
         from fmpy.fmi3 import FMU3Slave
 
         self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=str(self.unzip),
                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.instance_name)
-        self.fmu.instantiate(logMessage=lambda env, status, cat, msg: self.log(status, cat, msg))
+
+    def instantiate(self, logging_on: bool = False) -> None:
+        self.fmu.instantiate(loggingOn=logging_on, logMessage=lambda env, status, cat, msg: self.log(status, cat, msg))
 
     def start(self, start_time, parameters):
         self.fmu.enterInitializationMode(startTime=start_time)
@@ -252,6 +295,60 @@ class _Fmi3(_Backend):
 
 
 _BACKENDS = {"1.0": _Fmi1, "2.0": _Fmi2, "3.0": _Fmi3}
+
+
+def library_problem(lib: Path, unzip: Path | None = None) -> str | None:
+    """Why the shared library ``lib`` of an unpacked FMU cannot be loaded, or None if the loader may try it.
+    Checks that it exists (else lists the platforms the FMU has binaries for) and, for an ELF file, that its
+    headers and every segment the loader maps lie inside the file: a truncated library would be mapped past its
+    end and the first touch of the missing pages kills the process (SIGBUS) instead of raising."""
+    if not lib.is_file():
+        binaries = (unzip or lib.parents[2]) / "binaries"
+        have = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
+        return (f"the FMU has no binary for this platform (no {lib.parent.name}/{lib.name}; it has binaries for: "
+                f"{', '.join(have) or 'none'})")
+    try:
+        size = lib.stat().st_size
+        with open(lib, "rb") as fh:
+            head = fh.read(64)
+            if head[:4] != b"\x7fELF":
+                return None  # not ELF (or another platform's format): the loader says what it is
+            if len(head) < 52 or head[4] not in (1, 2) or head[5] not in (1, 2):
+                return f"not a valid ELF file ({size} bytes; header truncated or corrupt)"
+            end = "<" if head[5] == 1 else ">"
+            if head[4] == 2:  # 64-bit
+                if len(head) < 64:
+                    return f"not a valid ELF file ({size} bytes; header truncated)"
+                phoff, shoff = struct.unpack_from(end + "QQ", head, 32)
+                phentsize, phnum, shentsize, shnum = struct.unpack_from(end + "HHHH", head, 54)
+                ph_fmt, ph_offset_at = end + "IIQQQQQQ", (2, 5)  # p_type, p_flags, p_offset, ..., p_filesz
+            else:
+                phoff, shoff = struct.unpack_from(end + "II", head, 28)
+                phentsize, phnum, shentsize, shnum = struct.unpack_from(end + "HHHH", head, 42)
+                ph_fmt, ph_offset_at = end + "IIIIIIII", (1, 4)  # p_type, p_offset, ..., p_filesz
+            if phoff + phnum * phentsize > size:
+                return f"truncated: its program headers end at byte {phoff + phnum * phentsize}, the file has {size}"
+            if shoff and shoff + shnum * shentsize > size:
+                return f"truncated: its section headers end at byte {shoff + shnum * shentsize}, the file has {size}"
+            need = struct.calcsize(ph_fmt)
+            for i in range(phnum):
+                fh.seek(phoff + i * phentsize)
+                raw = fh.read(need)
+                if len(raw) < need:
+                    return f"truncated: program header {i} is cut off"
+                fields_ = struct.unpack(ph_fmt, raw)
+                offset, filesz = fields_[ph_offset_at[0]], fields_[ph_offset_at[1]]
+                if offset + filesz > size:
+                    return f"truncated: segment {i} ends at byte {offset + filesz}, the file has {size}"
+    except (OSError, struct.error) as exc:
+        return f"cannot read it: {exc}"
+    return None
+
+
+def _load_reason(exc: Exception, lib: Path) -> str:
+    """The loader's reason without fmpy's wrapping and the temporary path."""
+    text = str(exc.__context__) if isinstance(exc.__context__, OSError) else f"{exc}"
+    return text.replace(f"{lib}: ", "").replace(str(lib), lib.name) or type(exc).__name__
 
 
 class FmuPlant:
@@ -310,6 +407,43 @@ class FmuPlant:
             raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} failed at t = {self.t:.3f} s: "
                              f"{type(exc).__name__}: {exc}{self._log.tail()}") from None
 
+    def _load(self) -> None:
+        """Load the FMU's shared library; PlantConfigError naming the FMU file, the library and why not."""
+        where = f"FMU {self.name!r} ({self.path})"
+        lib = self._backend.library()
+        shown = lib.relative_to(self._unzip) if lib.is_relative_to(self._unzip) else lib
+        problem = library_problem(lib, self._unzip)
+        if problem is not None:
+            raise PlantConfigError(f"{where}: cannot load its shared library {shown}: {problem}")
+        cwd = os.getcwd()
+        try:
+            self._backend.load()
+        except Exception as exc:
+            raise PlantConfigError(f"{where}: cannot load its shared library {shown}: "
+                                   f"{_load_reason(exc, lib)}{self._log.tail()}") from None
+        finally:  # fmpy changes into the library's folder to load it, and stays there when that fails
+            with contextlib.suppress(OSError):
+                os.chdir(cwd)
+
+    def _instantiate_failure(self, exc: Exception) -> str:
+        """The message of a failed instantiation, with the FMU's own log messages: if it logged none, it is
+        asked once more with debug logging on (most FMUs only then say why; the attempt's instance, if any, is
+        freed)."""
+        fn = self._backend.INSTANTIATE
+        why = "" if str(exc).startswith("Failed to instantiate") else f" ({type(exc).__name__}: {exc})"
+        retried = ""
+        if not self._log.recent:
+            try:
+                self._backend.instantiate(logging_on=True)
+                if getattr(self._backend.fmu, "component", None):
+                    retried = "; a second attempt with debug logging on did create one"
+                    with contextlib.suppress(Exception):
+                        self._backend.fmu.freeInstance()
+            except Exception:
+                pass
+        tail = self._log.tail() or "; the FMU logged nothing, with debug logging on too"
+        return f"FMU {self.name!r} ({self.path}): cannot instantiate it: {fn} returned no instance{why}{retried}{tail}"
+
     @property
     def fmu(self):
         """The fmpy instance (None before ``setup`` and after ``close``)."""
@@ -327,11 +461,11 @@ class FmuPlant:
             raise PlantConfigError(f"{self.path}: cannot unpack the FMU: {exc}") from None
         self._backend = _BACKENDS[self.md.fmiVersion](self.md, self._unzip, "plant", self._log)
         self.t = start_time
+        self._load()
         try:
             self._backend.instantiate()
         except Exception as exc:
-            raise PlantConfigError(f"FMU {self.name!r} ({self.path.name}): cannot load or instantiate it: "
-                                   f"{type(exc).__name__}: {exc}{self._log.tail()}") from None
+            raise PlantConfigError(self._instantiate_failure(exc)) from None
         self._instantiated = True
         self._backend.bind(self._in_vrs, self._all_vrs)
         items = []

@@ -5,9 +5,16 @@ process and steps it on request, one ``PlantSample`` for each ``PlantStep`` (pro
 ``orchestrator.remote_plant``). A crash or hang here cannot take the orchestrator with it: the orchestrator's
 watchdog ends the run with ``plant_lost`` and writes the summary and recording. Started by hand on another host
 (``berth run --no-spawn``), ``--fmu`` names the FMU file on that host.
+
+It joins the run (declares its token) before it opens the FMU, so a failure to open it is the orchestrator's to
+report whatever form it takes: an error (a PlantConfigError naming the FMU, e.g. a library that does not load or
+an FMU whose code fails to import) comes back as the error of sample 0, and a crash while loading (a native
+library that kills the process) is a plant lost before its first sample; both end the run with exit 2,
+``bad_fmu``. ``faulthandler`` writes the Python stack of such a crash into plant.log.
 """
 from __future__ import annotations
 
+import faulthandler
 import logging
 import shutil
 import tempfile
@@ -29,6 +36,8 @@ def run_participant(p: Participant, fmu: str | None = None) -> int:
     path = plant_path(sc, fmu)
     requests = p.bus.subscribe_queue(p.bus.keys.plant_step, PlantStep)
     unzip = Path(tempfile.mkdtemp(prefix=f"berth-plant-{p.run_info.run}-"))
+    faulthandler.enable()  # a crash in the FMU's native code leaves its Python stack in plant.log
+    p.ready()  # before opening the FMU: requests wait in the queue; see the module docstring
     plant, error = None, ""
     try:
         plant = open_plant(sc, path, unzip)
@@ -36,7 +45,9 @@ def run_participant(p: Participant, fmu: str | None = None) -> int:
     except (PlantError, OSError) as exc:
         error = str(exc)
         _log.error("%s", exc)
-    p.ready()
+    except Exception as exc:  # anything else while opening is a plant that cannot be used: say why, exit 2
+        _log.exception("opening the plant FMU %s failed", path)
+        error = f"{sc.source or '<scenario>'}: FMU {path}: cannot open it: {type(exc).__name__}: {exc}"
     last: PlantSample | None = None
     try:
         for req in p.incoming(requests):
