@@ -34,13 +34,14 @@ import sys
 import time
 import tomllib
 import uuid
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 from typing import IO, Any, Mapping, Sequence
 
 import numpy as np
 
+from messages.auth import SECRET_ENV, RunSecret, SecretError
 from messages.bus import ZenohOptions
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
@@ -57,6 +58,9 @@ EXIT_REACHED, EXIT_NOT_REACHED, EXIT_BAD_INPUT, EXIT_FAILURE = 0, 1, 2, 3
 """The exit codes of ``berth run`` (and ``RunResult.exit_code``): docked or reached / time limit / bad input,
 nothing run / failure during the run."""
 EXIT_CODES = (EXIT_REACHED, EXIT_NOT_REACHED, EXIT_BAD_INPUT, EXIT_FAILURE)
+SECRET_FILE = "secret"
+"""In the run directory of a run with participants started by hand: the run secret (mode 600), for their
+``--secret-file``; removed when the run ends."""
 SCENARIO_FILE = "scenario.json"
 """In the run directory: the scenario exactly as run (overrides applied), the orchestrator's input."""
 ROOT = Path(__file__).resolve().parents[1]
@@ -417,15 +421,29 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
     except ValueError as exc:
         raise RunSetupError(str(exc)) from None
     run_dir = Path(out_dir) if out_dir is not None else Path("runs") / run_id
+    zenoh = zenoh or ZenohOptions()
+    env = dict(os.environ, **{SUPERVISED_ENV: "1"})
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    env.pop(SECRET_ENV, None)
+    secret_written = None
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
-        options = {"spawn": spawn, "listen": listen, "zenoh": asdict(zenoh) if zenoh else None}
+        if zenoh.secret_file:
+            RunSecret.from_file(zenoh.secret_file)  # refuse a missing or world-readable file before anything runs
+        else:
+            secret = RunSecret.generate()
+            if spawn:
+                env[SECRET_ENV] = secret.hex
+            else:  # participants started by hand read it from this file (named in the join hint)
+                secret_written = secret.write(run_dir / SECRET_FILE)
+                zenoh = replace(zenoh, secret_file=str(secret_written.resolve()))
+        options = {"spawn": spawn, "listen": listen, "zenoh": asdict(zenoh)}
         resolved = _write_resolved(run_dir, sc, options)
+    except SecretError as exc:
+        raise RunSetupError(str(exc)) from None
     except OSError as exc:
         raise RunSetupError(f"run directory {run_dir}: {exc.strerror or exc} (choose another with --out / "
                             "out_dir)") from None
-    env = dict(os.environ, **{SUPERVISED_ENV: "1"})
-    env.setdefault("PYTHONUNBUFFERED", "1")
     if fmu_dir is not None:
         env["BERTH_FMU_DIR"] = str(Path(fmu_dir).resolve())
     cmd = [sys.executable, "-m", "orchestrator", "--resolved", str(resolved), "--run-id", run_id,
@@ -440,6 +458,8 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
     finally:
         if close is not None:
             close.close()
+        if secret_written is not None:  # the run is over: its secret opens nothing any more
+            secret_written.unlink(missing_ok=True)
     if rc not in EXIT_CODES:
         from orchestrator.run import RunOptions, postmortem
 

@@ -1,18 +1,25 @@
 """Zenoh sessions and typed publish/subscribe for Berth processes.
 
 One place builds every process's Zenoh configuration (``add_zenoh_args`` + ``zenoh_config``), so every
-command takes the same ``--connect/--listen/--zenoh-config/--zenoh-mode`` options. Multicast scouting is
-off unless a config file turns it on: on loopback it does not work as the machine comes, and explicit
-endpoints open a session in milliseconds (FACTS.md). The lease is shortened so that a frozen process is
-noticed in about two seconds rather than ten.
+command takes the same ``--connect/--listen/--zenoh-config/--zenoh-mode/--secret-file/--tls-*`` options.
+Multicast scouting is off unless a config file turns it on: on loopback it does not work as the machine
+comes, and explicit endpoints open a session in milliseconds (FACTS.md). The lease is shortened so that a
+frozen process is noticed in about two seconds rather than ten.
+
+A bus opened with the run's secret (every Berth process) logs in to Zenoh as its role, signs everything it
+publishes and drops, with a rate-limited log line, every sample whose signature, sender role or event source
+does not check out (``messages.auth``).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import os
 import queue
+import shutil
 import socket
+import tempfile
 import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -21,8 +28,11 @@ from typing import Any, TypeVar
 
 import zenoh
 
+from .auth import RunSecret, Signer, allowed_publishers
 from .codec import encode, safe_decode
 from .keys import RunKeys
+from .logs import RateLimited
+from .types import Event
 
 __all__ = [
     "ZenohOptions",
@@ -53,6 +63,13 @@ class ZenohOptions:
     """peer | client | router"""
     lease_ms: int = DEFAULT_LEASE_MS
     """Transport lease: how long a silent (frozen) peer is tolerated."""
+    secret_file: str | None = None
+    """The run secret (``--secret-file``); None: from the environment (spawned participants)."""
+    tls_ca: str | None = None
+    """TLS: the CA certificate (PEM) that signed every session's certificate; with ``tls_cert`` and
+    ``tls_key``, mutual TLS on ``tls/`` endpoints."""
+    tls_cert: str | None = None
+    tls_key: str | None = None
 
 
 def add_zenoh_args(parser: argparse.ArgumentParser) -> None:
@@ -65,6 +82,12 @@ def add_zenoh_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh JSON5 configuration file")
     g.add_argument("--zenoh-mode", default="peer", choices=("peer", "client", "router"),
                    help="Zenoh session mode (default: peer)")
+    g.add_argument("--secret-file", default=None, metavar="FILE",
+                   help="the run secret (a file only you can read): `berth run` writes one for participants "
+                        "started by hand, or takes yours")
+    g.add_argument("--tls-ca", default=None, metavar="PEM", help="mutual TLS: the CA certificate")
+    g.add_argument("--tls-cert", default=None, metavar="PEM", help="mutual TLS: this host's certificate")
+    g.add_argument("--tls-key", default=None, metavar="PEM", help="mutual TLS: this host's private key")
 
 
 def zenoh_options_from_args(args: argparse.Namespace) -> ZenohOptions:
@@ -73,11 +96,27 @@ def zenoh_options_from_args(args: argparse.Namespace) -> ZenohOptions:
         listen=tuple(args.listen or ()),
         config_file=args.zenoh_config,
         mode=args.zenoh_mode,
+        secret_file=args.secret_file,
+        tls_ca=args.tls_ca,
+        tls_cert=args.tls_cert,
+        tls_key=args.tls_key,
     )
 
 
-def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
-    """The zenoh.Config for ``opts``."""
+def zenoh_args(opts: ZenohOptions) -> list[str]:
+    """The command-line options that give a spawned process the same Zenoh configuration (not the
+    endpoints, which the spawner sets): ``--zenoh-config``, ``--zenoh-mode``, ``--secret-file``, ``--tls-*``."""
+    out: list[str] = []
+    for flag, value in (("--zenoh-config", opts.config_file), ("--secret-file", opts.secret_file),
+                        ("--tls-ca", opts.tls_ca), ("--tls-cert", opts.tls_cert), ("--tls-key", opts.tls_key)):
+        if value:
+            out += [flag, str(Path(value).resolve())]
+    return out
+
+
+def zenoh_config(opts: ZenohOptions, login: tuple[str, str, str] | None = None) -> zenoh.Config:
+    """The zenoh.Config for ``opts``; ``login``: (user, password, dictionary file) for user/password
+    authentication."""
     if opts.config_file:
         path = Path(opts.config_file)
         if not path.is_file():
@@ -95,6 +134,21 @@ def zenoh_config(opts: ZenohOptions) -> zenoh.Config:
         conf.insert_json5("connect/endpoints", json.dumps(list(opts.connect)))
     if opts.listen:
         conf.insert_json5("listen/endpoints", json.dumps(list(opts.listen)))
+    if login is not None:
+        user, password, dictionary = login
+        conf.insert_json5("transport/auth/usrpwd", json.dumps(
+            {"user": user, "password": password, "dictionary_file": dictionary}))
+    tls = [opts.tls_ca, opts.tls_cert, opts.tls_key]
+    if any(tls):
+        if not all(tls):
+            raise ValueError("mutual TLS needs all three of --tls-ca, --tls-cert and --tls-key")
+        for path in tls:
+            if not Path(path).is_file():
+                raise FileNotFoundError(f"TLS: {path}: no such file")
+        ca, cert, key = (str(Path(p).resolve()) for p in tls)
+        conf.insert_json5("transport/link/tls", json.dumps({
+            "root_ca_certificate": ca, "enable_mtls": True, "listen_certificate": cert,
+            "listen_private_key": key, "connect_certificate": cert, "connect_private_key": key}))
     return conf
 
 
@@ -115,10 +169,50 @@ class Bus:
     _publishers: dict[str, Any] = field(default_factory=dict)
     _keep: list[Any] = field(default_factory=list)
     _lock: threading.Lock = field(default_factory=threading.Lock)
+    signer: Signer | None = None
+    """Signs what this session publishes and checks what it receives; None only for tests of the bus itself."""
+    _private: str | None = None
+    """A private folder (the Zenoh password dictionary), removed on close."""
+    rejected: RateLimited = field(default_factory=lambda: RateLimited(_log))
 
     @classmethod
-    def open(cls, opts: ZenohOptions, run: str, log: logging.Logger | None = None) -> "Bus":
-        return cls(zenoh.open(zenoh_config(opts)), RunKeys(run), log or _log)
+    def open(cls, opts: ZenohOptions, run: str, log: logging.Logger | None = None, *, role: str | None = None,
+             secret: RunSecret | None = None) -> "Bus":
+        """Open a session of run ``run``; with ``secret`` (every Berth process), log in and sign as ``role``."""
+        log = log or _log
+        if secret is None:
+            return cls(zenoh.open(zenoh_config(opts)), RunKeys(run), log, rejected=RateLimited(log))
+        signer = Signer(secret, role or "")
+        private = tempfile.mkdtemp(prefix="berth-zenoh-")
+        try:
+            dictionary = Path(private) / "users"
+            fd = os.open(dictionary, os.O_WRONLY | os.O_CREAT, 0o600)
+            with os.fdopen(fd, "w") as fh:
+                fh.write(secret.zenoh_dictionary())
+            session = zenoh.open(zenoh_config(opts, (signer.role, secret.zenoh_password(signer.role),
+                                                     str(dictionary))))
+        except BaseException:
+            shutil.rmtree(private, ignore_errors=True)
+            raise
+        return cls(session, RunKeys(run), log, signer=signer, _private=private, rejected=RateLimited(log))
+
+    # -- authentication ---------------------------------------------------------------------------
+    def _sign(self, key: str, payload: bytes, attachment: bytes | None) -> bytes | None:
+        return attachment if self.signer is None else self.signer.sign(key, payload, attachment)
+
+    def _check(self, key: str, payload: bytes, attachment: bytes | None) -> tuple[bool, str | None, bytes | None]:
+        """(accepted, sender role, the sender's own attachment) of a received sample; a rejected one is
+        logged (rate-limited, per key and reason)."""
+        if self.signer is None:
+            return True, None, attachment
+        role, extra, reason = self.signer.verify(key, payload, attachment)
+        if role is not None:
+            name = key[len(self.keys.prefix) + 1:] if key.startswith(self.keys.prefix + "/") else key
+            if role in allowed_publishers(name):
+                return True, role, extra
+            reason = f"role {role!r} may not publish it"
+        self.rejected.warn((key, reason), "rejected a sample on %s: %s", key, reason)
+        return False, None, None
 
     # -- publishing -------------------------------------------------------------------------------
     def publish(self, key: str, msg: Any) -> None:
@@ -126,6 +220,7 @@ class Bus:
         self.put_bytes(key, encode(msg))
 
     def put_bytes(self, key: str, payload: bytes, attachment: bytes | None = None) -> None:
+        attachment = self._sign(key, payload, attachment)
         with self._lock:
             pub = self._publishers.get(key)
             if pub is None:
@@ -146,7 +241,15 @@ class Bus:
         """Call ``callback(msg)`` for every valid ``cls`` message on ``key``; malformed ones are logged."""
 
         def handler(sample: zenoh.Sample) -> None:
-            msg = safe_decode(sample.payload.to_bytes(), cls, str(sample.key_expr), self.log)
+            payload, key_s = sample.payload.to_bytes(), str(sample.key_expr)
+            ok, role, _ = self._check(key_s, payload, _attachment(sample))
+            if not ok:
+                return
+            msg = safe_decode(payload, cls, key_s, self.log)
+            if msg is not None and role is not None and cls is Event and msg.source != role:
+                self.rejected.warn((key_s, "source"), "rejected a sample on %s: source %r sent by role %r",
+                                   key_s, getattr(msg, "source", None), role)
+                return
             if msg is not None:
                 try:
                     callback(msg)
@@ -167,9 +270,12 @@ class Bus:
         """Raw bytes (and attachment) of every sample on ``key``, for binary payloads."""
 
         def handler(sample: zenoh.Sample) -> None:
-            att = sample.attachment.to_bytes() if sample.attachment is not None else None
+            payload, key_s = sample.payload.to_bytes(), str(sample.key_expr)
+            ok, _, att = self._check(key_s, payload, _attachment(sample))
+            if not ok:
+                return
             try:
-                callback(str(sample.key_expr), sample.payload.to_bytes(), att)
+                callback(key_s, payload, att)
             except Exception:
                 self.log.exception("raw handler for %s failed", key)
 
@@ -199,7 +305,12 @@ class Bus:
 
         def handler(query: zenoh.Query) -> None:
             try:
-                query.reply(key, encode(produce()))
+                payload = encode(produce())
+                att = self._sign(key, payload, None)
+                if att is None:
+                    query.reply(key, payload)
+                else:
+                    query.reply(key, payload, attachment=att)
             except Exception:
                 self.log.exception("queryable %s failed", key)
 
@@ -213,7 +324,10 @@ class Bus:
         for reply in self.session.get(selector, timeout=timeout_s):
             if reply.ok is None:
                 continue
-            msg = safe_decode(reply.ok.payload.to_bytes(), cls, str(reply.ok.key_expr), self.log)
+            payload, key_s = reply.ok.payload.to_bytes(), str(reply.ok.key_expr)
+            if not self._check(key_s, payload, _attachment(reply.ok))[0]:
+                continue
+            msg = safe_decode(payload, cls, key_s, self.log)
             if msg is not None:
                 out.append(msg)
         return out
@@ -235,9 +349,18 @@ class Bus:
             self.session.close()
         except Exception:
             pass
+        if self._private is not None:
+            shutil.rmtree(self._private, ignore_errors=True)
+            self._private = None
+        self.rejected.summary("rejected samples")
 
     def __enter__(self) -> "Bus":
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _attachment(sample: Any) -> bytes | None:
+    att = sample.attachment
+    return att.to_bytes() if att is not None else None

@@ -18,14 +18,24 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .auth import RunSecret, SecretError
 from .bus import Bus, ZenohOptions, add_zenoh_args, zenoh_options_from_args
 from .keys import validate_run_id
 from .recording import Recorder, bus_sink
 from .scenario import Scenario, scenario_from_dict
 from .types import Event, ParticipantInfo, RunInfo
 
-__all__ = ["ParticipantArgs", "add_participant_args", "participant_args", "Participant", "join_run", "setup_logging",
+ORCHESTRATOR_PID_ENV = "BERTH_ORCHESTRATOR_PID"
+"""Set by the orchestrator for the participants it spawns: when it is no longer their parent, they leave."""
+
+__all__ = ["ORCHESTRATOR_PID_ENV", "orphaned", "ParticipantArgs", "add_participant_args", "participant_args", "Participant", "join_run", "setup_logging",
            "participant_main", "serve"]
+
+
+def orphaned() -> bool:
+    """A spawned participant whose orchestrator is gone (killed, crashed): its parent process changed."""
+    pid = os.environ.get(ORCHESTRATOR_PID_ENV)
+    return bool(pid) and os.getppid() != int(pid)
 
 
 @dataclass(frozen=True)
@@ -97,6 +107,9 @@ class Participant:
         self.bus.declare_alive(self.role)
 
     def should_stop(self) -> bool:
+        if orphaned() and not self.orchestrator_lost.is_set():
+            self.end_reason = self.end_reason or "orchestrator_lost"
+            self.orchestrator_lost.set()
         return self.ended.is_set() or self.orchestrator_lost.is_set()
 
     def incoming(self, q: "queue.Queue"):
@@ -131,10 +144,14 @@ def join_run(args: ParticipantArgs, log: logging.Logger | None = None) -> Partic
     Raises TimeoutError naming the run and the endpoints when no orchestrator answers in time.
     """
     log = log or logging.getLogger(f"berth.{args.role}")
-    bus = Bus.open(args.zenoh, args.run, log)
+    secret = RunSecret.from_environment(args.zenoh.secret_file)
+    bus = Bus.open(args.zenoh, args.run, log, role=args.role, secret=secret)
     deadline = time.monotonic() + args.startup_timeout_s
     info = None
     while info is None:
+        if orphaned():
+            bus.close()
+            raise TimeoutError(f"{args.role}: the orchestrator that started this participant is gone")
         replies = bus.query(bus.keys.scenario, RunInfo, timeout_s=1.0)
         if replies:
             info = replies[0]
@@ -191,6 +208,9 @@ def participant_main(role: str, description: str, run, argv: list[str] | None = 
     setup_logging(role, pargs.log_file)
     try:
         return run()(pargs)
+    except SecretError as exc:
+        print(f"berth {role}: {exc}", file=sys.stderr)
+        return 2
     except TimeoutError as exc:
         print(f"berth {role}: {exc}", file=sys.stderr)
         return 3

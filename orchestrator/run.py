@@ -33,10 +33,12 @@ from pathlib import Path
 
 import numpy as np
 import rerun as rr
+import zenoh
 from shapely.geometry import Polygon
 
 from fmus.params import load_vessel
-from messages.bus import Bus, ZenohOptions, free_tcp_endpoint
+from messages.auth import RunSecret, SecretError
+from messages.bus import Bus, ZenohOptions, free_tcp_endpoint, zenoh_args
 from messages.codec import MAX_SEGMENT_BYTES
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
@@ -352,7 +354,8 @@ class _Run:
     def setup_bus(self) -> str:
         listen = self.opts.listen or free_tcp_endpoint()
         zopts = replace(self.opts.zenoh, listen=tuple(self.opts.zenoh.listen) + (listen,))
-        self.bus = Bus.open(zopts, self.run_id, logging.getLogger("berth.bus"))
+        secret = RunSecret.from_environment(self.opts.zenoh.secret_file)
+        self.bus = Bus.open(zopts, self.run_id, logging.getLogger("berth.bus"), role="orchestrator", secret=secret)
         info = RunInfo(step=0, t=0.0, run=self.run_id, pace=self.pace, scenario=scenario_to_dict(self.sc),
                        scenario_path=str(self.sc.source))
         self.bus.serve(self.bus.keys.scenario, lambda: info)
@@ -853,8 +856,16 @@ def main(opts: RunOptions) -> int:
             code = _bad_plant(run, exc)
             return code
         run.log_static()
-        endpoint = run.setup_bus()
-        run.supervisor = Supervisor(run.bus, sc.roles, run.inbox, out_dir, spawn=opts.spawn, connect=endpoint)
+        try:
+            endpoint = run.setup_bus()
+        except (SecretError, ValueError, OSError, zenoh.ZError) as exc:
+            run.exit_reason, run.failure = "bad_input", f"cannot open the run's Zenoh session: {exc}"
+            _log.error("%s", run.failure)
+            print(f"berth run: {run.failure}", flush=True)
+            code = EXIT_BAD_INPUT
+            return code
+        run.supervisor = Supervisor(run.bus, sc.roles, run.inbox, out_dir, spawn=opts.spawn, connect=endpoint,
+                                    child_args=tuple(zenoh_args(opts.zenoh)))
         print(f"berth run: run id {run_id}, endpoint {endpoint}, out {out_dir}", flush=True)
         run.supervisor.start(run_id, sc.run.startup_timeout_s)
         if isinstance(run.plant, RemotePlant):

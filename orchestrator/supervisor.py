@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from messages.bus import Bus
+from messages.participant import ORCHESTRATOR_PID_ENV
 from messages.types import ParticipantInfo
 
 from .errors import StartupError
@@ -47,6 +48,9 @@ class Supervisor:
     spawn: bool = True
     connect: str = ""
     """The endpoint spawned participants connect to."""
+    child_args: tuple[str, ...] = ()
+    """Zenoh options every participant needs besides the endpoint (``messages.bus.zenoh_args``: the Zenoh
+    config file, TLS); the run secret reaches spawned ones in their environment."""
     participants: dict[str, ParticipantHandle] = field(default_factory=dict)
     _running: bool = False
     _lock: threading.Lock = field(default_factory=threading.Lock)
@@ -87,36 +91,48 @@ class Supervisor:
                 self._spawn(role, run, (extra_args or {}).get(role, []))
         else:
             _log.info("waiting for participants started by hand: %s; start each with:\n%s", ", ".join(self.roles),
-                      "\n".join(f"  berth {r} --run {run} --connect {self.connect}" for r in self.roles))
+                      "\n".join(f"  berth {r} {self.join_hint(run)}" for r in self.roles))
         deadline = time.monotonic() + timeout_s
-        with self._alive_changed:
-            while True:
+        while True:
+            with self._alive_changed:
                 missing = [r for r, h in self.participants.items() if not h.alive]
-                if not missing:
-                    break
-                for r in missing:
-                    p = self.participants[r].process
-                    if p is not None and p.poll() is not None:
-                        raise StartupError(
-                            f"participant {r!r} exited with code {p.returncode} before joining the run; "
-                            f"see {self.participants[r].log_path}")
-                left = deadline - time.monotonic()
-                if left <= 0:
+                if missing:
+                    self._alive_changed.wait(0.2)
+            for r in missing:
+                p = self.participants[r].process
+                if p is not None and p.poll() is not None:
                     raise StartupError(
-                        f"participant(s) {', '.join(missing)} did not join run {run!r} within {timeout_s:.0f} s "
-                        f"(no liveliness token on berth/{run}/alive/<role>)"
-                        + ("" if self.spawn else f"; start them with: berth <role> --run {run} --connect {self.connect}"))
-                self._alive_changed.wait(min(left, 0.2))
-        for role, h in self.participants.items():
-            infos = self.bus.query(self.bus.keys.info(role), ParticipantInfo, timeout_s=2.0)
-            h.info = infos[0] if infos else None
+                        f"participant {r!r} exited with code {p.returncode} before joining the run; "
+                        f"see {self.participants[r].log_path}")
+            # a token alone is not a participant: it must also answer info/<role>, signed as that role
+            unsigned = []
+            for role, h in self.participants.items():
+                if h.alive and h.info is None:
+                    infos = self.bus.query(self.bus.keys.info(role), ParticipantInfo, timeout_s=1.0)
+                    h.info = next((i for i in infos if i.role == role), None)
+                    if h.info is None:
+                        unsigned.append(role)
+            if not missing and not unsigned:
+                break
+            if time.monotonic() > deadline:
+                what = [f"{r} (no liveliness token on berth/{run}/alive/{r})" for r in missing]
+                what += [f"{r} (a token, but no signed answer on berth/{run}/info/{r}: not one of this run's "
+                         "participants)" for r in unsigned]
+                raise StartupError(
+                    f"participant(s) did not join run {run!r} within {timeout_s:.0f} s: {'; '.join(what)}"
+                    + ("" if self.spawn else f"; start them with: berth <role> {self.join_hint(run)}"))
         self._running = True
+
+    def join_hint(self, run: str) -> str:
+        """The options a participant started by hand needs to join run ``run``."""
+        return " ".join(["--run", run, "--connect", self.connect, *self.child_args])
 
     def _spawn(self, role: str, run: str, extra: list[str]) -> None:
         log_path = self.out_dir / f"{role}.log"
-        cmd = [sys.executable, "-m", role, "--run", run, "--connect", self.connect, *extra]
+        cmd = [sys.executable, "-m", role, "--run", run, "--connect", self.connect, *self.child_args, *extra]
         env = dict(os.environ)
         env.setdefault("PYTHONUNBUFFERED", "1")
+        env[ORCHESTRATOR_PID_ENV] = str(os.getpid())
         fh = open(log_path, "ab")
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
                                 start_new_session=True)

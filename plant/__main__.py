@@ -17,8 +17,13 @@ def main(argv: list[str] | None = None) -> int:
     log = setup_logging("plant", pargs.log_file)
     from .process import run_participant
 
+    from messages.auth import SecretError
+
     try:
         return serve(pargs, lambda p: run_participant(p, args.fmu), log)
+    except SecretError as exc:
+        print(f"berth plant: {exc}", file=sys.stderr)
+        return 2
     except TimeoutError as exc:
         print(f"berth plant: {exc}", file=sys.stderr)
         return 3
