@@ -303,7 +303,7 @@ def library_problem(lib: Path, unzip: Path | None = None) -> str | None:
     headers and every segment the loader maps lie inside the file: a truncated library would be mapped past its
     end and the first touch of the missing pages kills the process (SIGBUS) instead of raising."""
     if not lib.is_file():
-        binaries = (unzip or lib.parents[2]) / "binaries"
+        binaries = (unzip or lib.parent.parent.parent) / "binaries"
         have = sorted(p.name for p in binaries.iterdir() if p.is_dir()) if binaries.is_dir() else []
         return (f"the FMU has no binary for this platform (no {lib.parent.name}/{lib.name}; it has binaries for: "
                 f"{', '.join(have) or 'none'})")

@@ -2,7 +2,10 @@
 
 - a rogue peer on the run's endpoint answers every state with incomplete, unknown-role and wrong-step commands,
   replays the controller's own commands, and sends 200,000-deep JSON and a 2 MiB payload on the run's keys:
-  the run is not aborted, its trajectory is byte-identical to a clean run's, and the attempts are in the logs;
+  the run is not aborted, its trajectory is byte-identical to a clean run's, and the attempts are in the logs.
+  On an authenticated bus (``messages.auth``) a stranger cannot even join, so the rogue is an insider: a second
+  session with the run's secret, logged in as the controller (a buggy or compromised controller), whose
+  messages pass authentication and meet these checks;
 - scenario files over the size and count limits exit 2 at once, naming the file, the key and the limit;
 - broken FMUs (garbage or truncated shared library, Python code that fails to import, a crash while loading)
   exit 2, ``bad_fmu``, with the FMU file, what failed and the FMU's own messages, in process and out of process.
@@ -43,9 +46,9 @@ class Rogue(threading.Thread):
     """A wrong-step command every this many states: fewer than the replays, so counting a replay as a wrong
     step would show in the orchestrator's count."""
 
-    def __init__(self, endpoint: str, run_id: str, console):
+    def __init__(self, endpoint: str, run_id: str, console, secret_file=None):
         super().__init__(name="rogue", daemon=True)
-        self.endpoint, self.run_id, self.console = endpoint, run_id, console
+        self.endpoint, self.run_id, self.console, self.secret_file = endpoint, run_id, console, secret_file
         self.stop = threading.Event()
         self.states = 0
         self.sent = {"incomplete": 0, "unknown_roles": 0, "wrong_step": 0, "replay": 0, "deep": 0, "oversize": 0}
@@ -63,7 +66,13 @@ class Rogue(threading.Thread):
         from messages.types import ThrusterCommand, VesselState
 
         wait_for_text(self.console, "endpoint", timeout=120)  # the orchestrator listens
-        bus = Bus.open(ZenohOptions(connect=(self.endpoint,)), self.run_id)
+        if self.secret_file is None:
+            bus = Bus.open(ZenohOptions(connect=(self.endpoint,)), self.run_id)
+        else:
+            from messages.auth import RunSecret
+
+            bus = Bus.open(ZenohOptions(connect=(self.endpoint,)), self.run_id, role="controller",
+                           secret=RunSecret.from_file(self.secret_file))
         try:
             keys = bus.keys
             states = bus.subscribe_queue(keys.state, VesselState)
@@ -103,17 +112,31 @@ class Rogue(threading.Thread):
         self.sent[kind] += 1
 
 
+def _authenticated() -> bool:
+    try:
+        import messages.auth  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def _clean_and_rogue_runs(fmu_dir, base):
-    from messages.bus import free_tcp_endpoint
+    from messages.bus import ZenohOptions, free_tcp_endpoint
 
     clean = run_once(base / "clean", HOLD, fmu_dir=fmu_dir, run_id="limits-clean", max_time_s=ROGUE_RUN_S)
     endpoint, run_id = free_tcp_endpoint(), "limits-rogue"
     (base / "rogue").mkdir()
-    rogue = Rogue(endpoint, run_id, base / "rogue" / "console.log")
+    changes, secret_file = {}, None
+    if _authenticated():  # the rogue holds the run's secret (see the module docstring)
+        from messages.auth import RunSecret
+
+        secret_file = RunSecret.generate().write(base / "secret")
+        changes["zenoh"] = ZenohOptions(secret_file=str(secret_file))
+    rogue = Rogue(endpoint, run_id, base / "rogue" / "console.log", secret_file)
     rogue.start()
     try:
         attacked = run_once(base / "rogue", HOLD, fmu_dir=fmu_dir, run_id=run_id, listen=endpoint,
-                            max_time_s=ROGUE_RUN_S)
+                            max_time_s=ROGUE_RUN_S, **changes)
     finally:
         rogue.stop.set()
         rogue.join(timeout=10)
@@ -159,8 +182,9 @@ def test_the_rogue_peers_attempts_are_logged_rate_limited_and_counted(rogue_runs
     assert f"rejected message: berth/{rid}/event: nested deeper than 64" in log
     assert re.search(rf"rejected message: berth/{rid}/command: payload of \d+ bytes is over the limit of 1048576 "
                      r"bytes for 'command' messages", log)
-    assert f"rejected message: berth/{rid}/state: nested deeper than 64" in controller
     assert f"rejected message: berth/{rid}/event: nested deeper than 64" in controller
+    if not _authenticated():  # else a "controller" may not publish a state: authentication drops it first
+        assert f"rejected message: berth/{rid}/state: nested deeper than 64" in controller
     # the orchestrator: the first few of each reason in full, then counts, and the totals at the end
     for reason in ("incomplete", "unknown_roles", "wrong_step"):
         assert 1 <= log.count(f"ignored a command ({reason}):") <= 3, reason
