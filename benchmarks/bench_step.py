@@ -117,6 +117,21 @@ def _codec_cases() -> list[Case]:
     return out
 
 
+def _auth_cases() -> list[Case]:
+    """Signing and checking a sample (messages/auth.py): what every publish and every receipt adds."""
+    from messages.auth import RunSecret, Signer
+
+    secret = RunSecret.generate()
+    orch, ctrl = Signer(secret, "orchestrator"), Signer(secret, "controller")
+    out = []
+    for name, msg in (("VesselState", _state()), ("Plan K=61", _plan())):
+        payload = encode(msg)
+        att = orch.sign(KEY, payload)
+        out.append(Case("auth", f"sign {name}", lambda p=payload: orch.sign(KEY, p), f"{len(payload)} B"))
+        out.append(Case("auth", f"verify {name}", lambda p=payload, a=att: ctrl.verify(KEY, p, a)))
+    return out
+
+
 # -- controller ----------------------------------------------------------------------------------------------
 
 def _settled(ctrl: DPController, eta, nu, ref: Reference, steps: int = 600) -> None:
@@ -219,7 +234,7 @@ def _step_cases() -> list[Case]:
 
 
 def cases() -> list[Case]:
-    return _codec_cases() + _dp_cases() + _allocation_cases() + _reference_cases() + _step_cases()
+    return _codec_cases() + _auth_cases() + _dp_cases() + _allocation_cases() + _reference_cases() + _step_cases()
 
 
 # -- report --------------------------------------------------------------------------------------------------
