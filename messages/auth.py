@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 __all__ = ["SECRET_ENV", "ROLES", "PUBLISHERS", "RunSecret", "SecretError", "allowed_publishers",
-           "MAC_BYTES"]
+           "access_control", "MAC_BYTES"]
 
 SECRET_ENV = "BERTH_SECRET"
 """Environment variable that hands the run secret (hex) to spawned participants."""
@@ -62,6 +62,31 @@ def allowed_publishers(name: str) -> frozenset[str]:
     if head in ("rrd", "info") and role in ROLES:
         return frozenset({role})
     return frozenset()
+
+
+def access_control(run: str) -> dict:
+    """Zenoh's access-control configuration of a run's session, from ``PUBLISHERS``: default deny; every role
+    may declare subscribers, queryables and liveliness tokens, query and reply under ``berth/<run>/``; a
+    ``put`` is let in only from the role that owns the key (by the login's user name); a session may send
+    anything of the run (it only sends what it publishes). Zenoh drops the rest before Berth sees it."""
+    prefix = f"berth/{run}"
+    talkers = [r for r in ROLES if r != "observer"]
+    rules = [
+        {"id": "meta", "messages": ["declare_subscriber", "declare_queryable", "query", "reply", "liveliness_token",
+                                    "declare_liveliness_subscriber", "liveliness_query"],
+         "flows": ["ingress", "egress"], "permission": "allow", "key_exprs": [f"{prefix}/**"]},
+        {"id": "send", "messages": ["put", "delete"], "flows": ["egress"], "permission": "allow",
+         "key_exprs": [f"{prefix}/**"]},
+    ]
+    policies = [{"rules": ["meta", "send"], "subjects": list(ROLES)}]
+    for role in talkers:
+        keys = [f"{prefix}/{name}" for name, who in PUBLISHERS.items() if role in who]
+        keys += [f"{prefix}/rrd/{role}", f"{prefix}/info/{role}"]
+        rules.append({"id": f"put-{role}", "messages": ["put"], "flows": ["ingress"], "permission": "allow",
+                      "key_exprs": keys})
+        policies.append({"rules": [f"put-{role}"], "subjects": [role]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": [{"id": r, "usernames": [r]} for r in ROLES], "policies": policies}
 
 
 class SecretError(ValueError):

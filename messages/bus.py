@@ -28,7 +28,7 @@ from typing import Any, TypeVar
 
 import zenoh
 
-from .auth import RunSecret, Signer, allowed_publishers
+from .auth import RunSecret, Signer, access_control, allowed_publishers
 from .codec import encode, safe_decode
 from .keys import RunKeys
 from .logs import RateLimited
@@ -114,9 +114,10 @@ def zenoh_args(opts: ZenohOptions) -> list[str]:
     return out
 
 
-def zenoh_config(opts: ZenohOptions, login: tuple[str, str, str] | None = None) -> zenoh.Config:
+def zenoh_config(opts: ZenohOptions, login: tuple[str, str, str] | None = None,
+                 acl: dict | None = None) -> zenoh.Config:
     """The zenoh.Config for ``opts``; ``login``: (user, password, dictionary file) for user/password
-    authentication."""
+    authentication; ``acl``: Zenoh's access_control section."""
     if opts.config_file:
         path = Path(opts.config_file)
         if not path.is_file():
@@ -138,6 +139,8 @@ def zenoh_config(opts: ZenohOptions, login: tuple[str, str, str] | None = None) 
         user, password, dictionary = login
         conf.insert_json5("transport/auth/usrpwd", json.dumps(
             {"user": user, "password": password, "dictionary_file": dictionary}))
+    if acl is not None:
+        conf.insert_json5("access_control", json.dumps(acl))
     tls = [opts.tls_ca, opts.tls_cert, opts.tls_key]
     if any(tls):
         if not all(tls):
@@ -189,8 +192,12 @@ class Bus:
             fd = os.open(dictionary, os.O_WRONLY | os.O_CREAT, 0o600)
             with os.fdopen(fd, "w") as fh:
                 fh.write(secret.zenoh_dictionary())
+            # Zenoh knows a remote's login only on the side that accepted its connection (measured with
+            # 1.10: an ACL on a connecting session blocks everything), so the ACL goes on listen-only sessions:
+            # the orchestrator's, which every participant connects to
+            acl = access_control(run) if opts.listen and not opts.connect else None
             session = zenoh.open(zenoh_config(opts, (signer.role, secret.zenoh_password(signer.role),
-                                                     str(dictionary))))
+                                                     str(dictionary)), acl))
         except BaseException:
             shutil.rmtree(private, ignore_errors=True)
             raise

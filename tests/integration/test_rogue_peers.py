@@ -156,13 +156,13 @@ def test_an_insider_with_the_zenoh_login_but_no_message_keys_is_refused_and_logg
     r = run_box["r"]
     assert (r.run_dir / "trajectory.csv").read_bytes() == (clean.run_dir / "trajectory.csv").read_bytes()
     assert rogue.sent > 100 and rogue.heard  # it can listen (it has a login), but not speak
-    run_log = (r.run_dir / "run.log").read_text()
-    assert "rejected a sample on berth/insider-run/command: no Berth signature" in run_log
-    assert "rejected a sample on berth/insider-run/event: no Berth signature" in run_log
-    assert "rejected samples:" in run_log  # the final count of what was not logged one by one
+    # into the orchestrator (the run's listener) Zenoh's access control lets only each key's owner put: its
+    # forgeries die there unseen; the participants it reaches directly drop and log them
     controller_log = (r.run_dir / "controller.log").read_text()
     assert "rejected a sample on berth/insider-run/plan: no Berth signature" in controller_log
     assert "rejected a sample on berth/insider-run/state: no Berth signature" in controller_log
+    assert "rejected samples:" in controller_log  # the final count of what was not logged one by one
+    assert "rejected a sample" not in (r.run_dir / "run.log").read_text()
     assert r.exit_reason == "time_limit"
 
 
@@ -180,15 +180,16 @@ def test_a_signed_role_may_publish_only_its_own_keys_and_events_only_as_itself(c
     with Rogue(endpoint, "signed-run", login=login, signer=Signer(secret, "observer")) as rogue:
         sensor = Signer(secret, "sensor")
         forged_end = encode(Event(step=0, t=0.0, kind="run_end", source="orchestrator", message="forged"))
-        for _ in range(20):
+        deadline = time.monotonic() + 300
+        while th.is_alive() and time.monotonic() < deadline:  # all through the run
             rogue.put(rogue.keys.event, forged_end, sign_as=sensor)
-            time.sleep(0.05)
-        th.join(timeout=300)
+            time.sleep(0.1)
+        th.join(timeout=10)
     r = run_box["r"]
     assert (r.run_dir / "trajectory.csv").read_bytes() == (clean.run_dir / "trajectory.csv").read_bytes()
-    run_log = (r.run_dir / "run.log").read_text()
-    assert "rejected a sample on berth/signed-run/command: role 'observer' may not publish it" in run_log
-    assert "source 'orchestrator' sent by role 'sensor'" in (r.run_dir / "controller.log").read_text()
+    controller_log = (r.run_dir / "controller.log").read_text()
+    assert "rejected a sample on berth/signed-run/plan: role 'observer' may not publish it" in controller_log
+    assert "source 'orchestrator' sent by role 'sensor'" in controller_log
 
 
 def test_secret_files_must_be_private_and_well_formed(tmp_path, fmu_dir):
