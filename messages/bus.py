@@ -22,7 +22,7 @@ import socket
 import tempfile
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -59,8 +59,9 @@ class ZenohOptions:
     """Endpoints to listen on."""
     config_file: str | None = None
     """A Zenoh JSON5 config file; applied first, the options above override it."""
-    mode: str = "peer"
-    """peer | client | router"""
+    mode: str = "auto"
+    """auto | peer | client | router. auto: the orchestrator's session is a router and every participant a
+    client of it, so all of a run's traffic passes one session that checks every login (``Bus.open``)."""
     lease_ms: int = DEFAULT_LEASE_MS
     """Transport lease: how long a silent (frozen) peer is tolerated."""
     secret_file: str | None = None
@@ -80,8 +81,8 @@ def add_zenoh_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="Zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
     g.add_argument("--zenoh-config", default=None, metavar="FILE", help="Zenoh JSON5 configuration file")
-    g.add_argument("--zenoh-mode", default="peer", choices=("peer", "client", "router"),
-                   help="Zenoh session mode (default: peer)")
+    g.add_argument("--zenoh-mode", default="auto", choices=("auto", "peer", "client", "router"),
+                   help="Zenoh session mode (default auto: the orchestrator a router, participants its clients)")
     g.add_argument("--secret-file", default=None, metavar="FILE",
                    help="the run secret (a file only you can read): `berth run` writes one for participants "
                         "started by hand, or takes yours")
@@ -107,6 +108,8 @@ def zenoh_args(opts: ZenohOptions) -> list[str]:
     """The command-line options that give a spawned process the same Zenoh configuration (not the
     endpoints, which the spawner sets): ``--zenoh-config``, ``--zenoh-mode``, ``--secret-file``, ``--tls-*``."""
     out: list[str] = []
+    if opts.mode != "auto":
+        out += ["--zenoh-mode", opts.mode]
     for flag, value in (("--zenoh-config", opts.config_file), ("--secret-file", opts.secret_file),
                         ("--tls-ca", opts.tls_ca), ("--tls-cert", opts.tls_cert), ("--tls-key", opts.tls_key)):
         if value:
@@ -127,7 +130,7 @@ def zenoh_config(opts: ZenohOptions, login: tuple[str, str, str] | None = None,
     else:
         conf = zenoh.Config()
         scouting_set = False
-    conf.insert_json5("mode", json.dumps(opts.mode))
+    conf.insert_json5("mode", json.dumps("peer" if opts.mode == "auto" else opts.mode))
     if not scouting_set:
         conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("transport/link/tx/lease", str(int(opts.lease_ms)))
@@ -186,6 +189,8 @@ class Bus:
         if secret is None:
             return cls(zenoh.open(zenoh_config(opts)), RunKeys(run), log, rejected=RateLimited(log))
         signer = Signer(secret, role or "")
+        if opts.mode == "auto":
+            opts = replace(opts, mode="router" if signer.role == "orchestrator" else "client")
         private = tempfile.mkdtemp(prefix="berth-zenoh-")
         try:
             dictionary = Path(private) / "users"
@@ -194,7 +199,8 @@ class Bus:
                 fh.write(secret.zenoh_dictionary())
             # Zenoh knows a remote's login only on the side that accepted its connection (measured with
             # 1.10: an ACL on a connecting session blocks everything), so the ACL goes on listen-only sessions:
-            # the orchestrator's, which every participant connects to
+            # the orchestrator's, which every participant connects to (and, in the default mode, through
+            # which all of the run's traffic passes)
             acl = access_control(run) if opts.listen and not opts.connect else None
             session = zenoh.open(zenoh_config(opts, (signer.role, secret.zenoh_password(signer.role),
                                                      str(dictionary)), acl))
