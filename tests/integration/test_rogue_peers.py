@@ -140,56 +140,71 @@ def test_a_stranger_without_the_secret_can_neither_steer_nor_listen(clean, fmu_d
     assert r.exit_reason == "time_limit" and [e.kind for e in r.events][-1] == "run_end"
 
 
-@pytest.mark.slow
-def test_an_insider_with_the_zenoh_login_but_no_message_keys_is_refused_and_logged(clean, fmu_dir, tmp_path):
-    secret, secret_file = _secret_file(tmp_path)
+def _attacked(tmp_path, fmu_dir, secret_file, run_id, attack):
+    """Run the scenario while ``attack(endpoint, thread)`` runs beside it; returns the RunResult."""
     endpoint = free_tcp_endpoint()
-    login = ("observer", secret.zenoh_password("observer"), _dictionary(tmp_path, secret))
-    run_box = {}
-    th = threading.Thread(target=lambda: run_box.update(r=_run(tmp_path, "attacked", fmu_dir, secret_file, endpoint,
-                                                                "insider-run")))
-    # the insider declares the participants' liveliness tokens before the run starts (a forged "ready")
+    box = {}
+    th = threading.Thread(target=lambda: box.update(r=_run(tmp_path, "attacked", fmu_dir, secret_file, endpoint,
+                                                            run_id)))
     th.start()
-    time.sleep(0.5)
-    with Rogue(endpoint, "insider-run", login=login) as rogue:
-        th.join(timeout=300)
-    r = run_box["r"]
+    time.sleep(0.5)  # the orchestrator listens; its participants are not there yet
+    attack(endpoint, th)
+    th.join(timeout=300)
+    return box["r"]
+
+
+@pytest.mark.slow
+def test_an_insider_with_a_zenoh_login_but_no_message_keys_is_refused_and_logged(clean, fmu_dir, tmp_path):
+    """A leaked Zenoh password of one role: the router lets that login put only that role's keys (access
+    control), and Berth drops and logs those puts for want of a signature."""
+    secret, secret_file = _secret_file(tmp_path)
+    dictionary = _dictionary(tmp_path, secret)
+    seen = {}
+
+    def attack(endpoint, th):
+        # an observer login may listen but put nothing; a controller login may put command and event only
+        with Rogue(endpoint, "insider-run", login=("observer", secret.zenoh_password("observer"), dictionary)) as o, \
+             Rogue(endpoint, "insider-run", login=("controller", secret.zenoh_password("controller"),
+                                                  dictionary)) as c:
+            th.join(timeout=300)
+        seen.update(observer=o, controller=c)
+
+    r = _attacked(tmp_path, fmu_dir, secret_file, "insider-run", attack)
     assert (r.run_dir / "trajectory.csv").read_bytes() == (clean.run_dir / "trajectory.csv").read_bytes()
-    assert rogue.sent > 100 and rogue.heard  # it can listen (it has a login), but not speak
-    # into the orchestrator (the run's listener) Zenoh's access control lets only each key's owner put: its
-    # forgeries die there unseen; the participants it reaches directly drop and log them
+    assert seen["observer"].sent > 100 and seen["observer"].heard  # it can listen (it has a login)
+    run_log = (r.run_dir / "run.log").read_text()
+    assert "rejected a sample on berth/insider-run/command: no Berth signature" in run_log
+    assert "rejected a sample on berth/insider-run/event: no Berth signature" in run_log
+    assert "rejected samples:" in run_log  # the final count of what was not logged one by one
     controller_log = (r.run_dir / "controller.log").read_text()
-    assert "rejected a sample on berth/insider-run/plan: no Berth signature" in controller_log
-    assert "rejected a sample on berth/insider-run/state: no Berth signature" in controller_log
-    assert "rejected samples:" in controller_log  # the final count of what was not logged one by one
-    assert "rejected a sample" not in (r.run_dir / "run.log").read_text()
+    assert "rejected a sample on berth/insider-run/event: no Berth signature" in controller_log
+    # plans and states under these logins never pass the router: nobody but its owner may put them
+    assert "berth/insider-run/plan:" not in controller_log and "berth/insider-run/state:" not in controller_log
     assert r.exit_reason == "time_limit"
 
 
 @pytest.mark.slow
 def test_a_signed_role_may_publish_only_its_own_keys_and_events_only_as_itself(clean, fmu_dir, tmp_path):
-    """A process holding the secret but logged in as another role (a bug, or a tool run as `observer`)."""
+    """A process holding the secret that signs as the wrong role (a bug, or a tool run as `observer`)."""
     secret, secret_file = _secret_file(tmp_path)
-    endpoint = free_tcp_endpoint()
-    login = ("observer", secret.zenoh_password("observer"), _dictionary(tmp_path, secret))
-    run_box = {}
-    th = threading.Thread(target=lambda: run_box.update(r=_run(tmp_path, "attacked", fmu_dir, secret_file, endpoint,
-                                                                "signed-run")))
-    th.start()
-    time.sleep(0.5)
-    with Rogue(endpoint, "signed-run", login=login, signer=Signer(secret, "observer")) as rogue:
-        sensor = Signer(secret, "sensor")
-        forged_end = encode(Event(step=0, t=0.0, kind="run_end", source="orchestrator", message="forged"))
-        deadline = time.monotonic() + 300
-        while th.is_alive() and time.monotonic() < deadline:  # all through the run
-            rogue.put(rogue.keys.event, forged_end, sign_as=sensor)
-            time.sleep(0.1)
-        th.join(timeout=10)
-    r = run_box["r"]
+    dictionary = _dictionary(tmp_path, secret)
+    forged_end = encode(Event(step=0, t=0.0, kind="run_end", source="orchestrator", message="forged"))
+
+    def attack(endpoint, th):
+        with Rogue(endpoint, "signed-run", login=("planner", secret.zenoh_password("planner"), dictionary),
+                   signer=Signer(secret, "observer")) as rogue:
+            sensor = Signer(secret, "sensor")
+            deadline = time.monotonic() + 300
+            while th.is_alive() and time.monotonic() < deadline:  # all through the run
+                rogue.put(rogue.keys.event, forged_end, sign_as=sensor)
+                time.sleep(0.1)
+
+    r = _attacked(tmp_path, fmu_dir, secret_file, "signed-run", attack)
     assert (r.run_dir / "trajectory.csv").read_bytes() == (clean.run_dir / "trajectory.csv").read_bytes()
     controller_log = (r.run_dir / "controller.log").read_text()
     assert "rejected a sample on berth/signed-run/plan: role 'observer' may not publish it" in controller_log
     assert "source 'orchestrator' sent by role 'sensor'" in controller_log
+    assert "source 'orchestrator' sent by role 'sensor'" in (r.run_dir / "run.log").read_text()
 
 
 def test_secret_files_must_be_private_and_well_formed(tmp_path, fmu_dir):
