@@ -100,6 +100,8 @@ class BerthRunner:
         if run_id is None:
             run_id = default_run_id(resolve(scenario))
         out_dir = self.base / run_id
+        if out_dir in self.run_dirs:
+            raise ValueError(f"berth_run: run id {run_id!r} was already used in this test; give each run its own")
         self.run_dirs.append(out_dir)
         changes.setdefault("fmu_dir", self.fmu_dir)
         changes.setdefault("timeout_s", self.timeout_s)
