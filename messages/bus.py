@@ -258,7 +258,7 @@ class Bus:
             ok, role, _ = self._check(key_s, payload, _attachment(sample))
             if not ok:
                 return
-            msg = safe_decode(payload, cls, key_s, self.log)
+            msg = safe_decode(payload, cls, key_s, self.log, self.rejected)
             if msg is not None and role is not None and cls is Event and msg.source != role:
                 self.rejected.warn((key_s, "source"), "rejected a sample on %s: source %r sent by role %r",
                                    key_s, getattr(msg, "source", None), role)
@@ -340,7 +340,7 @@ class Bus:
             payload, key_s = reply.ok.payload.to_bytes(), str(reply.ok.key_expr)
             if not self._check(key_s, payload, _attachment(reply.ok))[0]:
                 continue
-            msg = safe_decode(payload, cls, key_s, self.log)
+            msg = safe_decode(payload, cls, key_s, self.log, self.rejected)
             if msg is not None:
                 out.append(msg)
         return out

@@ -428,10 +428,15 @@ def decode(payload: bytes | bytearray | memoryview | str, cls: type[T], key: str
     return from_wire(data, cls, key)
 
 
-def safe_decode(payload: Any, cls: type[T], key: str, log: logging.Logger | None = None) -> T | None:
-    """Like ``decode`` but logs the error and returns None, for use in subscriber callbacks."""
+def safe_decode(payload: Any, cls: type[T], key: str, log: logging.Logger | None = None,
+                limiter: Any = None) -> T | None:
+    """Like ``decode`` but logs the error and returns None, for use in subscriber callbacks. ``limiter``: a
+    ``messages.logs.RateLimited`` that logs a flood of bad messages as a count after the first few."""
     try:
         return decode(payload, cls, key)
     except MessageError as exc:
-        (log or _log).error("rejected message: %s", exc)
+        if limiter is not None:
+            limiter.warn((key, "malformed"), "rejected message: %s", exc)
+        else:
+            (log or _log).error("rejected message: %s", exc)
         return None

@@ -17,6 +17,7 @@ thrust, an event, the summary (``exit_reason``) and the recording, and a non-zer
 """
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import math
@@ -24,7 +25,9 @@ import os
 import platform
 import signal
 import queue
+import shutil
 import socket
+import tempfile
 import threading
 import time
 import uuid
@@ -39,13 +42,13 @@ from shapely.geometry import Polygon
 from fmus.params import load_vessel
 from messages.auth import RunSecret, SecretError
 from messages.bus import Bus, ZenohOptions, free_tcp_endpoint, zenoh_args
-from messages.codec import MAX_SEGMENT_BYTES
+from messages.codec import MAX_SEGMENT_BYTES, safe_decode
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
 from messages.recording import (ENTITY, Recorder, default_blueprint, file_sink, merge_segments,
                                 parse_segment_attachment)
 from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_overrides
-from messages.types import Event, Plan, RunInfo, ThrusterCommand, VesselState
+from messages.types import Event, ParticipantInfo, Plan, RunInfo, ThrusterCommand, VesselState
 from messages.world import obstacle_polygon_at
 
 from plant.errors import PlantConfigError, PlantError
@@ -68,6 +71,11 @@ RESEND_S = 1.0
 IGNORED_LOG_FIRST = 3
 """Ignored commands logged in full per reason (then one line every IGNORED_LOG_EVERY, and a count at the end)."""
 IGNORED_LOG_EVERY = 100
+RUN_ID_QUERY_S = 0.3
+"""Wall seconds a starting orchestrator asks the network it joined for another live orchestrator of its run id."""
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+RESERVE_BYTES = 64 * 1024
+"""Disk space a run keeps aside in its run directory (``.reserve``) so that a full disk still gets a summary."""
 
 _log = logging.getLogger("berth.orchestrator")
 
@@ -106,6 +114,7 @@ class _Collector:
 
     def __init__(self, parts_dir: Path):
         self.parts_dir = parts_dir
+        self.disk_full = False
         self.final: set[str] = set()
         self.cond = threading.Condition()
 
@@ -118,8 +127,17 @@ class _Collector:
         if len(payload) > MAX_SEGMENT_BYTES:
             _log.error("rejected recording segment %d of %s on %s: %d bytes, over the limit of %d bytes "
                        "(messages.codec.MAX_SEGMENT_BYTES)", seq, role, key, len(payload), MAX_SEGMENT_BYTES)
-        elif payload:
-            (self.parts_dir / f"{role}-{seq:05d}.rrd").write_bytes(payload)
+        elif payload and not self.disk_full:
+            path = self.parts_dir / f"{role}-{seq:05d}.rrd"
+            try:
+                path.write_bytes(payload)
+            except OSError as exc:
+                if exc.errno not in DISK_FULL:
+                    raise
+                path.unlink(missing_ok=True)  # cut short
+                self.disk_full = True  # the segments written stay; no more are kept
+                _log.error("disk full: recording segment %d of %s not written (%s); no further segments are kept",
+                           seq, role, self.parts_dir)
         if final:
             with self.cond:
                 self.final.add(role)
@@ -187,39 +205,154 @@ POSTMORTEM = "postmortem.json"
 """Written by the plant guard before it kills a hung orchestrator; read by the launcher."""
 
 
+class DiskFull(CoSimError):
+    """The run directory's disk is full: the run ends there (exit 3), with what was written kept."""
+
+    exit_reason = "disk_full"
+
+
+def disk_full_message(name: str, out_dir: Path, what: str = "") -> str:
+    return (f"disk full while writing {name} in {out_dir}{what}: the run's journal events.jsonl/trajectory.csv hold "
+            "what was written, the recording's segments are in parts/")
+
+
 class _Journal:
     """The trajectory and the events written as the run goes (one flushed line each), so that the launcher can
-    write the summary of a run whose orchestrator died (a segfault in an in-process FMU)."""
+    write the summary of a run whose orchestrator died (a segfault in an in-process FMU).
+
+    A full disk (ENOSPC, EDQUOT) while journaling raises ``DiskFull``, which ends the run: the journal keeps
+    its complete lines (a cut-off last line is cut, a file with nothing in it removed) and writes nothing more.
+    The journal also keeps RESERVE_BYTES aside (``.reserve``), released for the summary when the disk is full."""
 
     def __init__(self, out_dir: Path, command_names, keep: bool = False):
         self.traj_path = out_dir / "trajectory.csv"
         self.command_names = tuple(command_names)
+        self.full: str | None = None
+        """The file the disk filled up on (None: not full)."""
         self._traj = None
-        self._events = None if keep else open(out_dir / "events.jsonl", "w")
-        """keep: the launcher's post-mortem reads the journal of a dead orchestrator and writes no new one."""
+        self._events = None
+        self._reserve = out_dir / ".reserve"
+        # keep: the launcher's post-mortem reads the journal of a dead orchestrator and writes no new one (it
+        # uses the dead one's reserve)
+        if not keep:
+            self._events = open(out_dir / "events.jsonl", "w")
+            self._make_reserve()
+
+    def _make_reserve(self) -> None:
+        try:
+            fd = os.open(self._reserve, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            try:
+                os.posix_fallocate(fd, 0, RESERVE_BYTES)
+            finally:
+                os.close(fd)
+        except OSError:  # already full: the run ends at its first journal line
+            self._reserve.unlink(missing_ok=True)
+
+    def release_reserve(self) -> None:
+        self._reserve.unlink(missing_ok=True)
 
     def row(self, s: _Series, i: int) -> None:
-        if self._traj is None:
-            self._traj = open(self.traj_path, "w")
-            self._traj.write(",".join(["t", "x", "y", "psi", "u", "v", "r", *self.command_names]) + "\n")
-        self._traj.write(_csv_row(s, i))
-        self._traj.flush()
+        if self.full:
+            return
+        try:
+            if self._traj is None:
+                self._traj = open(self.traj_path, "w")
+                self._traj.write(",".join(["t", "x", "y", "psi", "u", "v", "r", *self.command_names]) + "\n")
+            self._traj.write(_csv_row(s, i))
+            self._traj.flush()
+        except OSError as exc:
+            self._failed(exc, self.traj_path.name, f" at t = {s.t[i]:.1f} s")
 
     def recorded(self, steps: int) -> None:
         """The first ``steps`` samples are in the recording's segments (for the post-mortem)."""
-        if self._events is not None:
-            (self.traj_path.parent / "parts" / RECORDED).write_text(str(steps))
+        if self._events is not None and not self.full:
+            try:
+                (self.traj_path.parent / "parts" / RECORDED).write_text(str(steps))
+            except OSError as exc:
+                self._failed(exc, f"parts/{RECORDED}")
 
     def event(self, ev: dict) -> None:
-        if self._events is not None:
-            self._events.write(json.dumps(ev) + "\n")
-            self._events.flush()
+        if self._events is not None and not self.full:
+            try:
+                self._events.write(json.dumps(ev) + "\n")
+                self._events.flush()
+            except OSError as exc:
+                self._failed(exc, "events.jsonl")
+
+    def note_full(self, name: str) -> None:
+        """The disk is full (found here or elsewhere): write nothing more, keep the complete lines."""
+        if self.full:
+            return
+        self.full = name
+        for path, fh in ((self.traj_path, self._traj), (self.traj_path.parent / "events.jsonl", self._events)):
+            if fh is None:
+                continue
+            try:
+                fh.close()  # a failed flush keeps its bytes: closing tries once more, then closes the file
+            except OSError:
+                pass
+            _keep_complete_lines(path)
+        self._traj = self._events = None
+
+    def _failed(self, exc: OSError, name: str, where: str = "") -> None:
+        if exc.errno not in DISK_FULL:
+            raise exc
+        self.note_full(name)
+        raise DiskFull(disk_full_message(name, self.traj_path.parent, where)) from None
 
     def close(self) -> None:
         for fh in (self._traj, self._events):
             if fh is not None:
-                fh.close()
+                try:
+                    fh.close()
+                except OSError as exc:
+                    if exc.errno not in DISK_FULL:
+                        raise
         self._traj = self._events = None
+
+
+def _keep_complete_lines(path: Path) -> None:
+    """Cut a journal file after its last complete line; remove it if that leaves nothing."""
+    try:
+        with open(path, "rb+") as fh:
+            data = fh.read()
+            end = data.rfind(b"\n") + 1
+            if end < len(data):
+                fh.truncate(end)
+        if end == 0:
+            path.unlink()
+    except OSError:
+        pass
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a temporary file in the same folder, flushed and fsynced, then
+    renamed over ``path``. On failure (a full disk) the temporary file is removed and ``path`` is as it was:
+    never a cut-off or empty file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    try:  # the rename itself, on disk
+        fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    except OSError:
+        pass
+
+
+def fmu_folder() -> Path:
+    """A private folder to unpack this process's FMU into (removed at the end of the run; a killed
+    orchestrator's is removed by the launcher, which knows its pid)."""
+    return Path(tempfile.mkdtemp(prefix=f"berth-fmu-{os.getpid()}-"))
 
 
 class _PlantGuard:
@@ -255,8 +388,20 @@ class _PlantGuard:
                 os.kill(os.getpid(), signal.SIGKILL)
 
 
+class _RunLogHandler(logging.FileHandler):
+    """run.log; a full disk drops lines (the console still has them) instead of printing a traceback each."""
+
+    def handleError(self, record: logging.LogRecord) -> None:
+        import sys
+
+        exc = sys.exc_info()[1]
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL:
+            return
+        super().handleError(record)
+
+
 def _setup_logging(out_dir: Path) -> logging.Handler:
-    fh = logging.FileHandler(out_dir / "run.log")
+    fh = _RunLogHandler(out_dir / "run.log")
     fh.setFormatter(logging.Formatter("%(asctime)s orchestrator %(levelname)s %(name)s: %(message)s"))
     root = logging.getLogger()
     root.addHandler(fh)
@@ -307,6 +452,10 @@ class _Run:
         self.ignored = _Ignored()
         self._inputs: frozenset[str] | None = None
         """The plant's input roles as a set (once the plant is open)."""
+        self.fmu_dir: Path | None = None
+        """The private folder the in-process FMU is unpacked into."""
+        self.failed_role: str | None = None
+        """The participant that was lost or stalled: the end of the run does not wait for it."""
 
     # -- events -----------------------------------------------------------------------------------
     def event(self, kind: str, message: str = "", source: str = "orchestrator", publish: bool = True, **data):
@@ -339,7 +488,8 @@ class _Run:
         sc = self.sc
         path = plant_path(sc, self.opts.fmu)
         if sc.plant_in_process:
-            self.plant = open_plant(sc, path, self.out / "fmu")
+            self.fmu_dir = fmu_folder()  # private: two runs sharing an unpack folder crash each other
+            self.plant = open_plant(sc, path, self.fmu_dir)
             itf = self.plant.interface
             _log.info("plant %s (in process): %s", path, json.dumps(itf.describe()))
         else:
@@ -772,11 +922,11 @@ def _csv_row(s: _Series, i: int, n_commands: int = 0) -> str:
 
 
 def write_trajectory(path: Path, s: _Series, command_names) -> None:
-    """The simulated trajectory as CSV: t, eta, nu, and the command applied from each sample on."""
-    with open(path, "w") as fh:
-        fh.write(",".join(["t", "x", "y", "psi", "u", "v", "r", *command_names]) + "\n")
-        for i in range(len(s.t)):
-            fh.write(_csv_row(s, i, len(command_names)))
+    """The simulated trajectory as CSV: t, eta, nu, and the command applied from each sample on (written
+    atomically: the file is the whole trajectory or the one it replaces)."""
+    lines = [",".join(["t", "x", "y", "psi", "u", "v", "r", *command_names]) + "\n"]
+    lines.extend(_csv_row(s, i, len(command_names)) for i in range(len(s.t)))
+    write_atomic(path, "".join(lines))
 
 
 def trajectory_rows(path: Path) -> tuple[list[str], list[list[float | None]]]:
@@ -835,6 +985,53 @@ def prepare(opts: RunOptions) -> tuple[Scenario, str, Path]:
     return sc, run_id, Path(opts.out_dir or Path("runs") / run_id)
 
 
+def other_orchestrator(run: _Run) -> str | None:
+    """Another live orchestrator of this run's id on the network this one joined, as one line naming the run id
+    and who answered, or None. Two orchestrators of one run id would take each other's participants (silent
+    cross-talk), so the second refuses (exit 2) before it spawns anything.
+
+    Each orchestrator serves ``info/orchestrator`` (pid, host) from here on; the check asks the other sessions
+    (not this one) for it and for the ``scenario`` every orchestrator serves, for RUN_ID_QUERY_S (their
+    declarations may still be on their way). Nobody connected and no endpoint to connect to: nobody to ask."""
+    bus = run.bus
+    me = ParticipantInfo(step=0, t=0.0, role="orchestrator", pid=os.getpid(), host=socket.gethostname())
+    bus.serve(bus.keys.info("orchestrator"), lambda: me)
+    info = bus.session.info
+    zopts = run.opts.zenoh
+    if not (info.peers_zid() or info.routers_zid() or zopts.connect or zopts.config_file):
+        return None
+    deadline = time.monotonic() + RUN_ID_QUERY_S
+    while True:
+        asked = [(key, cls, bus.session.get(key, timeout=max(deadline - time.monotonic(), 0.05),
+                                            allowed_destination=zenoh.Locality.REMOTE))
+                 for key, cls in ((bus.keys.info("orchestrator"), ParticipantInfo), (bus.keys.scenario, RunInfo))]
+        answers: dict[str, tuple[str, object]] = {}
+        for key, cls, replies in asked:
+            for reply in replies:
+                ok = reply.ok
+                if ok is None:
+                    continue
+                payload = ok.payload.to_bytes()
+                att = ok.attachment.to_bytes() if ok.attachment is not None else None
+                if not bus._check(str(ok.key_expr), payload, att)[0]:
+                    continue
+                msg = safe_decode(payload, cls, key, _log)
+                if msg is not None:
+                    zid = str(reply.replier_id.zid) if reply.replier_id is not None else "?"
+                    answers.setdefault(zid, (key, msg))
+                    if isinstance(msg, ParticipantInfo):
+                        answers[zid] = (key, msg)
+        if answers:
+            zid, (key, msg) = next(iter(answers.items()))
+            who = (f"pid {msg.pid} on host {msg.host}" if isinstance(msg, ParticipantInfo)
+                   else f"running {msg.scenario_path or 'a scenario'}")
+            return (f"run id {run.run_id!r} is in use: another orchestrator of this run answered on {key} ({who}, "
+                    f"Zenoh id {zid}); both would steer the same participants: choose another --run-id")
+        if time.monotonic() >= deadline:
+            return None
+        time.sleep(0.05)
+
+
 def main(opts: RunOptions) -> int:
     """Run one scenario; returns the exit code (see the module docstring)."""
     wall_start = time.monotonic()
@@ -864,10 +1061,23 @@ def main(opts: RunOptions) -> int:
             print(f"berth run: {run.failure}", flush=True)
             code = EXIT_BAD_INPUT
             return code
+        other = other_orchestrator(run)
+        if other is not None:
+            run.exit_reason, run.failure = "bad_input", other
+            _log.error("%s", other)
+            print(f"berth run: {other}", flush=True)
+            run.bus.close()
+            run.bus = None  # nothing more on the other run's network: no run_end for its participants
+            code = EXIT_BAD_INPUT
+            return code
         run.supervisor = Supervisor(run.bus, sc.roles, run.inbox, out_dir, spawn=opts.spawn, connect=endpoint,
                                     child_args=tuple(zenoh_args(opts.zenoh)))
         print(f"berth run: run id {run_id}, endpoint {endpoint}, out {out_dir}", flush=True)
-        run.supervisor.start(run_id, sc.run.startup_timeout_s)
+        try:
+            run.supervisor.start(run_id, sc.run.startup_timeout_s)
+        except PlantConfigError as exc:
+            code = _bad_plant(run, exc)
+            return code
         if isinstance(run.plant, RemotePlant):
             try:
                 run.plant.start(run.supervisor)
@@ -881,8 +1091,10 @@ def main(opts: RunOptions) -> int:
         run.exit_reason = exc.exit_reason
         run.failure = str(exc)
         kind = {"participant_lost": "participant_lost", "participant_stalled": "participant_stalled",
-                "plant_error": "plant_error", "plant_lost": "plant_lost"}.get(exc.exit_reason, "info")
+                "plant_error": "plant_error", "plant_lost": "plant_lost",
+                "disk_full": "disk_full"}.get(exc.exit_reason, "info")
         extra = {"role": exc.role} if hasattr(exc, "role") else {}
+        run.failed_role = getattr(exc, "role", None)
         run.event(kind, str(exc), **extra)
         if run.plant is not None and run.plant.fmu is not None:
             try:
@@ -894,12 +1106,24 @@ def main(opts: RunOptions) -> int:
     except KeyboardInterrupt:
         run.exit_reason, run.failure = "interrupted", "interrupted by the user"
         code = EXIT_FAILURE
-    except Exception as exc:  # a bug: still write what we have
-        _log.exception("orchestrator error")
-        run.exit_reason, run.failure = "internal_error", f"{type(exc).__name__}: {exc}"
+    except Exception as exc:
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL:  # e.g. a recording segment: the run ends here
+            name = Path(exc.filename).name if getattr(exc, "filename", None) else "the run directory"
+            if name.endswith(".rrd") and Path(exc.filename).parent == run.parts:
+                Path(exc.filename).unlink(missing_ok=True)  # a segment cut short
+                name = f"parts/{name}"
+            run.journal.note_full(name)
+            run.exit_reason, run.failure = "disk_full", disk_full_message(name, out_dir, f" at t = {run.k * run.h:.1f} s")
+            _log.error("%s", run.failure)
+            run.event("disk_full", run.failure)
+        else:  # a bug: still write what we have
+            _log.exception("orchestrator error")
+            run.exit_reason, run.failure = "internal_error", f"{type(exc).__name__}: {exc}"
         code = EXIT_FAILURE
     finally:
         summary = _finish(run, wall_start)
+        if summary.get("exit_reason") == "disk_full" and code != EXIT_BAD_INPUT:
+            code = EXIT_FAILURE
         if code == EXIT_REACHED and summary.get("collided"):
             _log.error("the target was reached but the hull touched land or an obstacle (min clearance %.3f m)",
                        summary["min_clearance_m"])
@@ -909,11 +1133,11 @@ def main(opts: RunOptions) -> int:
     return code
 
 
-def postmortem(opts: RunOptions, run_id: str, out_dir: Path, returncode: int) -> int:
+def postmortem(opts: RunOptions, run_id: str, out_dir: Path, returncode: int, forced: bool = False) -> int:
     """The launcher's end of a run whose orchestrator process died (a segfault in an in-process plant FMU, or
-    the plant guard's kill of a hung one): the summary, trajectory and recording from what the orchestrator
-    journaled as it went (trajectory.csv and events.jsonl, one flushed line each; the recording segments in
-    parts/). Returns EXIT_FAILURE."""
+    the plant guard's kill of a hung one) or was killed by a second interrupt (``forced``): the summary,
+    trajectory and recording from what the orchestrator journaled as it went (trajectory.csv and events.jsonl,
+    one flushed line each; the recording segments in parts/). Returns EXIT_FAILURE."""
     wall_start = time.monotonic()
     sc, _, _ = prepare(replace(opts, run_id=run_id, out_dir=out_dir))
     handler = _setup_logging(out_dir)
@@ -937,7 +1161,11 @@ def postmortem(opts: RunOptions, run_id: str, out_dir: Path, returncode: int) ->
             marker = json.loads((out_dir / POSTMORTEM).read_text())
         except (OSError, ValueError):
             marker = {}
-        if marker:
+        if forced:
+            kind = "interrupted"
+            message = (f"interrupted twice: a forced exit, the orchestrator was killed at step {run.k} without ending "
+                       "the run itself; the summary, trajectory and recording were written from its journal")
+        elif marker:
             kind, message = marker["kind"], marker["message"]
         else:
             try:
@@ -970,13 +1198,20 @@ def _bad_plant(run: _Run, exc: PlantConfigError) -> int:
     return EXIT_BAD_INPUT
 
 
-def _finish(run: _Run, wall_start: float) -> None:
-    """End the run: tell the participants, collect their recordings, merge, write the summary."""
+def _finish(run: _Run, wall_start: float) -> dict:
+    """End the run: tell the participants, collect their recordings, merge, write the summary and trajectory.
+
+    A participant that was lost or stalled is killed at once and not waited for. On a full disk (found while
+    journaling or here) nothing more is written but the summary, for which the journal's reserve is released:
+    the journal's trajectory.csv and events.jsonl keep their complete lines, parts/ keeps the segments written,
+    and the summary says ``disk_full`` (or, if even it does not fit, the console says so and names the journal)."""
     try:
         if run.bus is not None:
             run.event("run_end", run.exit_reason)
             if run.supervisor is not None:
-                alive = [r for r, hd in run.supervisor.participants.items() if hd.alive]
+                if run.failed_role is not None:  # frozen, hung or gone: nothing more will come from it
+                    run.supervisor.kill(run.failed_role)
+                alive = [r for r, hd in run.supervisor.participants.items() if hd.alive and r != run.failed_role]
                 missing = run.collector.wait_final(alive, timeout_s=15.0)
                 if missing:
                     _log.warning("no final recording segment from %s", ", ".join(missing))
@@ -995,30 +1230,89 @@ def _finish(run: _Run, wall_start: float) -> None:
             run.record_state(*run.read_state())
         except Exception:
             _log.warning("could not read the plant's state after the last step")
+    full = run.journal.full or ("parts/" if run.collector.disk_full else None)
+
+    def disk_full(exc: BaseException, name: str) -> bool:
+        nonlocal full
+        if isinstance(exc, OSError) and exc.errno in DISK_FULL:
+            full = full or name
+            run.journal.note_full(name)
+            return True
+        return False
+
+    if full:
+        run.recorder.sink = lambda data, seq, final: None  # the segments written stay, nothing more is written
     try:
         run.flush_series()
-    except Exception:
-        _log.exception("error while flushing the recording")
+    except Exception as exc:
+        if not disk_full(exc, "parts/"):
+            _log.exception("error while flushing the recording")
     run.ignored.final()  # the counts of ignored commands, into run.log and the bad_message events
-    summary = run.summary(time.monotonic() - wall_start)
     try:
         run.recorder.close()
-        parts = sorted(run.parts.glob("*.rrd"))
-        bad = merge_segments(parts, run.out / "recording.rrd")
-        summary["recording"] = {"path": str(run.out / "recording.rrd"), "segments": len(parts),
-                                "unreadable_segments": [p.name for p in bad]}
     except Exception as exc:
-        _log.exception("could not merge the recording")
-        summary["recording"] = {"path": None, "error": str(exc)}
+        if not disk_full(exc, "parts/"):
+            _log.exception("error while closing the recording")
     if run.plant is not None:
         run.plant.close()
+    if run.fmu_dir is not None:
+        shutil.rmtree(run.fmu_dir, ignore_errors=True)
     if run.bus is not None:
         run.bus.close()
+    parts = sorted(run.parts.glob("*.rrd"))
+    recording: dict = {"path": None, "segments": len(parts)}
+    if full:
+        recording["error"] = (f"disk full: not merged; the {len(parts)} segments written are in {run.parts} "
+                              f"(rerun rrd merge {run.parts}/*.rrd -o recording.rrd)")
+    else:
+        tmp = run.out / f".recording.{os.getpid()}.tmp.rrd"
+        try:
+            bad = merge_segments(parts, tmp)
+            if tmp.is_file():
+                os.replace(tmp, run.out / "recording.rrd")
+            recording.update(path=str(run.out / "recording.rrd"), unreadable_segments=[p.name for p in bad])
+        except Exception as exc:
+            tmp.unlink(missing_ok=True)
+            if disk_full(exc, "recording.rrd") or "No space left" in str(exc):
+                full = full or "recording.rrd"
+                recording["error"] = f"disk full while merging: the segments written are in {run.parts}"
+                _log.error("%s", recording["error"])
+            else:
+                _log.exception("could not merge the recording")
+                recording["error"] = str(exc)
     try:
         run.journal.close()
-        write_trajectory(run.out / "trajectory.csv", run.series, run.commands)
-    except Exception:
-        _log.exception("could not write the trajectory")
-    (run.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    _log.info("run %s ended: %s; summary %s", run.run_id, summary["exit_reason"], run.out / "summary.json")
+        if not full:  # on a full disk the journal's trajectory.csv stays: its complete lines
+            write_trajectory(run.out / "trajectory.csv", run.series, run.commands)
+    except Exception as exc:
+        if not disk_full(exc, "trajectory.csv"):
+            _log.exception("could not write the trajectory")
+    if full and run.exit_reason != "disk_full":  # the run ended otherwise, but its files could not be written
+        run.exit_reason = "disk_full"
+        run.failure = disk_full_message(full, run.out) + (f" (the run had ended: {run.failure or run.exit_reason})")
+        run._record_event(Event(step=run.k, t=run.k * run.h, kind="disk_full", source="orchestrator",
+                                message=run.failure))
+    summary = run.summary(time.monotonic() - wall_start)
+    summary["recording"] = recording
+    if full:
+        run.journal.release_reserve()
+    written = None
+    for text in (json.dumps(summary, indent=2) + "\n",  # if even that does not fit: without the events
+                 json.dumps({**summary, "events": "in events.jsonl (disk full)"}, indent=2) + "\n"):
+        try:
+            write_atomic(run.out / "summary.json", text)
+            written = run.out / "summary.json"
+            break
+        except OSError as exc:
+            if not disk_full(exc, "summary.json"):
+                raise
+    run.journal.release_reserve()
+    if written is None:
+        message = disk_full_message("summary.json", run.out)
+        _log.error("%s", message)
+        print(f"berth run: {message}", flush=True)
+        summary["exit_reason"] = "disk_full"
+    elif full:
+        print(f"berth run: {run.failure}", flush=True)
+    _log.info("run %s ended: %s; summary %s", run.run_id, summary["exit_reason"], written or "not written")
     return summary

@@ -21,7 +21,7 @@ from messages.bus import Bus
 from messages.participant import ORCHESTRATOR_PID_ENV
 from messages.types import ParticipantInfo
 
-from .errors import StartupError
+from .errors import PlantConfigError, StartupError
 
 __all__ = ["Supervisor", "ParticipantHandle"]
 
@@ -101,6 +101,10 @@ class Supervisor:
             for r in missing:
                 p = self.participants[r].process
                 if p is not None and p.poll() is not None:
+                    if r == "plant" and p.returncode < 0:  # the plant process opens the FMU as it starts
+                        raise PlantConfigError(
+                            f"the plant participant crashed ({_signal_name(p.returncode)}) while starting: the "
+                            f"plant FMU crashed while it was loaded; see {self.participants[r].log_path}")
                     raise StartupError(
                         f"participant {r!r} exited with code {p.returncode} before joining the run; "
                         f"see {self.participants[r].log_path}")
@@ -151,8 +155,8 @@ class Supervisor:
                 self.inbox.put(("lost", role, f"process {h.process.pid} exited with code {h.process.returncode}"))
 
     def kill(self, role: str) -> None:
-        """Kill a spawned participant now (a hung plant): it will send nothing more, so the end of the run
-        does not wait for it."""
+        """Kill a spawned participant now (a hung plant, a frozen or stalled participant): it will send nothing
+        more, so the end of the run does not wait for it."""
         h = self.participants.get(role)
         if h is None:
             return
@@ -160,6 +164,7 @@ class Supervisor:
             h.alive = False
             self._alive_changed.notify_all()
         if h.process is not None and h.process.poll() is None:
+            _log.warning("killing %s (pid %d)", role, h.process.pid)
             h.process.kill()
             try:
                 h.process.wait(timeout=2)
@@ -169,24 +174,27 @@ class Supervisor:
     def why_lost(self, role: str) -> str:
         return self._why_lost(self.participants[role])
 
-    def stop(self, grace_s: float = 10.0) -> None:
-        """Wait for spawned participants to exit by themselves (after run_end), then terminate stragglers."""
+    def stop(self, grace_s: float = 10.0, gone_grace_s: float = 0.5) -> None:
+        """Wait for spawned participants to exit by themselves (after run_end), then kill (SIGKILL) what has not
+        exited: a participant still in the run gets ``grace_s``; one whose token is gone (lost, frozen, never
+        joined, or already leaving) ``gone_grace_s``. A frozen process would ignore anything gentler."""
         self._running = False
-        deadline = time.monotonic() + grace_s
+        start = time.monotonic()
         for h in self.participants.values():
             p = h.process
             if p is None:
                 continue
+            deadline = start + (grace_s if h.alive else gone_grace_s)
             try:
-                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+                p.wait(timeout=max(0.05, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                _log.warning("%s did not exit after run_end; terminating it", h.role)
-                p.terminate()
+                _log.warning("%s (pid %d) did not exit %s; killing it", h.role, p.pid,
+                             "after run_end" if h.alive else "after its token was gone")
+                p.kill()
                 try:
-                    p.wait(timeout=3)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    p.wait()
+                    p.wait(timeout=2)
+                except subprocess.TimeoutExpired:  # pragma: no cover: SIGKILL is not refused
+                    _log.error("%s (pid %d) did not die on SIGKILL", h.role, p.pid)
 
     def wait_alive_gone(self, role: str, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
@@ -194,3 +202,12 @@ class Supervisor:
             while self.participants[role].alive and time.monotonic() < deadline:
                 self._alive_changed.wait(0.05)
         return not self.participants[role].alive
+
+
+def _signal_name(returncode: int) -> str:
+    import signal
+
+    try:
+        return signal.Signals(-returncode).name
+    except ValueError:
+        return f"signal {-returncode}"
