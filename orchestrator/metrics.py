@@ -102,21 +102,63 @@ def describe_against(what: str | None, obstacles=()) -> str:
     return what
 
 
+def _segments(rings) -> np.ndarray:
+    """(n, 4) edges ax, ay, bx, by of closed rings given as vertex lists."""
+    out = []
+    for pts in rings:
+        a = np.asarray(pts, dtype=float)
+        out.append(np.hstack([a, np.roll(a, -1, axis=0)]))
+    return np.vstack(out) if out else np.zeros((0, 4))
+
+
 class ContactMonitor:
     """The referee during a run: does the simulated hull at one sample leave the water or touch an obstacle
-    (moving ones where they are at that sim time)? A prepared-geometry test of one polygon, ~10-20 us."""
+    (moving ones where they are at that sim time)?
+
+    Fast path: the hull lies within ``radius`` of the vessel's origin, so while that point is farther than
+    ``radius`` from every edge of the harbor and of the fixed obstacles it cannot touch them (it moves less
+    than ``radius`` per step, so it cannot jump an edge between two samples either); one vectorized
+    point-to-segment distance, a few microseconds. Within ``radius`` of an edge, and for moving obstacles at
+    every sample, the exact test: the hull polygon within the harbor and clear of each obstacle."""
 
     def __init__(self, hull: np.ndarray, harbor: Polygon, obstacles=()):
         self.hull = np.asarray(hull, dtype=float)
+        self.radius = float(np.max(np.hypot(self.hull[:, 0], self.hull[:, 1])))
         self.harbor = harbor
         shapely.prepare(self.harbor)
         self.obstacles = tuple(obstacles)
         self._static = {k: Polygon(ob.polygon) for k, ob in enumerate(self.obstacles) if ob.kind != "moving"}
         for poly in self._static.values():
             shapely.prepare(poly)
+        self._moving = [k for k, ob in enumerate(self.obstacles) if ob.kind == "moving"]
+        seg = _segments([list(harbor.exterior.coords)[:-1], *(self.obstacles[k].polygon for k in self._static)])
+        self._edges = [(ax, ay, bx - ax, by - ay, max((bx - ax) ** 2 + (by - ay) ** 2, 1e-300))
+                       for ax, ay, bx, by in seg.tolist()]
+        self._r2 = self.radius * self.radius
+        self._checked = False
+        """The exact test has run once (the fast path is only valid from a known clear sample on)."""
+
+    def _near(self, x: float, y: float) -> bool:
+        """Within ``radius`` of an edge (plain floats: for a few dozen edges faster than numpy)."""
+        r2 = self._r2
+        for ax, ay, dx, dy, d2 in self._edges:
+            px, py = x - ax, y - ay
+            u = (px * dx + py * dy) / d2
+            u = 0.0 if u < 0.0 else (1.0 if u > 1.0 else u)
+            ex, ey = px - u * dx, py - u * dy
+            if ex * ex + ey * ey <= r2:
+                return True
+        return False
 
     def check(self, t: float, eta) -> str | None:
         """``land``, ``obstacle[i]``, or None when the hull is clear."""
+        if self._checked and not self._moving and not self._near(eta[0], eta[1]):
+            return None
+        hit = self._exact(t, eta)
+        self._checked = hit is None
+        return hit
+
+    def _exact(self, t: float, eta) -> str | None:
         from messages.world import obstacle_polygon_at
 
         hull = Polygon(hull_vertices(np.asarray(eta, dtype=float)[None, :], self.hull)[0])
