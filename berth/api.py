@@ -25,12 +25,17 @@ its own run id, loopback endpoint, FMU unpack folder and run directory, so runs 
 """
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import math
 import os
+import shutil
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
 import tomllib
 import uuid
@@ -66,7 +71,16 @@ SCENARIO_FILE = "scenario.json"
 ROOT = Path(__file__).resolve().parents[1]
 """The Berth checkout (holds scenarios/ and, after ``make fmus``, build/fmus)."""
 INTERRUPT_GRACE_S = 60.0
-"""Wall seconds an interrupted orchestrator gets to write its summary and recording before it is killed."""
+"""Wall seconds an interrupted orchestrator gets to write its summary and recording before it is killed (a
+second interrupt kills it at once); either way ``run`` then writes the summary from its journal."""
+LOCK_FILE = ".lock"
+"""In the run directory: locked (flock) by the run that uses it, and naming it (run id, pid, host)."""
+STALE_FILES = ("summary.json", "trajectory.csv", "events.jsonl", "recording.rrd", "postmortem.json", SECRET_FILE,
+               "run.log", "controller.log", "planner.log", "sensor.log", "plant.log")
+STALE_DIRS = ("parts", "fmu")
+"""What a previous run left in a run directory that is used again (``make demo`` into runs/demo): removed
+before the new run starts, so that nothing of the old run is merged into the new recording or read by a
+post-mortem."""
 
 
 class RunSetupError(ValueError):
@@ -378,6 +392,68 @@ def _write_resolved(run_dir: Path, sc: Scenario, options: dict[str, Any]) -> Pat
     return path
 
 
+class _RunLock:
+    """The exclusive lock of one run on its run directory (``fcntl.flock`` on ``RUN_DIR/.lock``, taken without
+    waiting): a second run into a directory in use fails at once with ``RunSetupError`` naming the run that
+    holds it. The orchestrator child inherits the lock (the same open file), so the directory stays locked
+    while it runs even if this process is killed."""
+
+    def __init__(self, run_dir: Path, run_id: str):
+        self.path = run_dir / LOCK_FILE
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)  # OSError: the directory is not writable
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = self._holder(fd)
+            os.close(fd)
+            raise RunSetupError(
+                f"run directory {run_dir} is in use by run {holder.get('run_id', '?')} (pid {holder.get('pid', '?')} "
+                f"on host {holder.get('host', '?')}): wait for it to end, or choose another with --out / out_dir"
+            ) from None
+        except OSError:
+            os.close(fd)
+            raise
+        try:
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, (json.dumps({"run_id": run_id, "pid": os.getpid(), "host": socket.gethostname()})
+                           + "\n").encode(), 0)
+        except OSError:
+            os.close(fd)
+            raise
+        self.fd = fd
+
+    @staticmethod
+    def _holder(fd: int) -> dict[str, Any]:
+        try:
+            data = json.loads(os.pread(fd, 4096, 0) or b"{}")
+            return data if isinstance(data, dict) else {}
+        except (OSError, ValueError):
+            return {}
+
+    def release(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+def _remove_stale(run_dir: Path) -> None:
+    """Remove what a previous run left in ``run_dir`` (STALE_FILES, STALE_DIRS); the caller holds its lock."""
+    for name in STALE_FILES:
+        (run_dir / name).unlink(missing_ok=True)
+    for name in STALE_DIRS:
+        if (run_dir / name).is_dir():
+            shutil.rmtree(run_dir / name)
+    for tmp in run_dir.glob(".*.tmp"):  # an atomic write cut short
+        tmp.unlink(missing_ok=True)
+
+
+def _remove_fmu_folders(pid: int) -> None:
+    """The private FMU unpack folders of orchestrator ``pid`` (``orchestrator.run.fmu_folder``), left behind when
+    it was killed."""
+    for path in Path(tempfile.gettempdir()).glob(f"berth-fmu-{pid}-*"):
+        shutil.rmtree(path, ignore_errors=True)
+
+
 def read_resolved(path: Path) -> tuple[Scenario, dict[str, Any]]:
     """The scenario and orchestrator options that ``run`` wrote into a run directory."""
     data = json.loads(Path(path).read_text())
@@ -426,8 +502,11 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
     env.setdefault("PYTHONUNBUFFERED", "1")
     env.pop(SECRET_ENV, None)
     secret_written = None
+    lock = None
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
+        lock = _RunLock(run_dir, run_id)  # also the check that the directory is writable
+        _remove_stale(run_dir)
         if zenoh.secret_file:
             RunSecret.from_file(zenoh.secret_file)  # refuse a missing or world-readable file before anything runs
         else:
@@ -439,36 +518,49 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
                 zenoh = replace(zenoh, secret_file=str(secret_written.resolve()))
         options = {"spawn": spawn, "listen": listen, "zenoh": asdict(zenoh)}
         resolved = _write_resolved(run_dir, sc, options)
-    except SecretError as exc:
-        raise RunSetupError(str(exc)) from None
-    except OSError as exc:
-        raise RunSetupError(f"run directory {run_dir}: {exc.strerror or exc} (choose another with --out / "
-                            "out_dir)") from None
+    except BaseException as exc:
+        if lock is not None:
+            lock.release()
+        if isinstance(exc, SecretError):
+            raise RunSetupError(str(exc)) from None
+        if isinstance(exc, OSError):
+            what = "not writable: " if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM) else ""
+            raise RunSetupError(f"run directory {run_dir}: {what}{exc.strerror or exc} (choose another with --out / "
+                                "out_dir)") from None
+        raise
     if fmu_dir is not None:
         env["BERTH_FMU_DIR"] = str(Path(fmu_dir).resolve())
     cmd = [sys.executable, "-m", "orchestrator", "--resolved", str(resolved), "--run-id", run_id,
            "--out", str(run_dir)]
     close = None
-    if isinstance(stdout, (str, Path)):
-        stdout = close = open(stdout, "w")
     try:
-        rc, interrupted = _supervise(subprocess.Popen(cmd, env=env, stdout=stdout,
-                                                      stderr=subprocess.STDOUT if stdout else None),
-                                     timeout_s, forward_signals)
-    finally:
-        if close is not None:
-            close.close()
-        if secret_written is not None:  # the run is over: its secret opens nothing any more
-            secret_written.unlink(missing_ok=True)
-    if rc not in EXIT_CODES:
-        from orchestrator.run import RunOptions, postmortem
+        if isinstance(stdout, (str, Path)):
+            stdout = close = open(stdout, "w")
+        try:
+            child = subprocess.Popen(cmd, env=env, stdout=stdout, stderr=subprocess.STDOUT if stdout else None,
+                                     pass_fds=(lock.fd,))
+            rc, interrupted, forced = _supervise(child, timeout_s, forward_signals)
+        finally:
+            if close is not None:
+                close.close()
+            if secret_written is not None:  # the run is over: its secret opens nothing any more
+                secret_written.unlink(missing_ok=True)
+        if rc not in EXIT_CODES:  # the orchestrator died or was killed: its summary from its journal
+            from orchestrator.run import RunOptions, postmortem
 
-        rc = postmortem(RunOptions(scenario=sc, out_dir=run_dir, run_id=run_id, spawn=spawn), run_id, run_dir, rc)
+            rc = postmortem(RunOptions(scenario=sc, out_dir=run_dir, run_id=run_id, spawn=spawn), run_id, run_dir, rc,
+                            forced=forced)
+            _remove_fmu_folders(child.pid)
+    finally:
+        lock.release()
     result = RunResult(exit_code=int(rc), run_id=run_id, run_dir=run_dir, scenario=sc, summary=_read_summary(run_dir))
     if interrupted:
         raise KeyboardInterrupt
     if rc == EXIT_BAD_INPUT and raise_bad_input:
-        raise PlantConfigError(result.failure or f"{sc.source}: the orchestrator refused the run (exit 2)")
+        message = result.failure or f"{sc.source}: the orchestrator refused the run (exit 2)"
+        if result.exit_reason == "bad_input":  # the run id or a Zenoh option, not the plant
+            raise RunSetupError(message)
+        raise PlantConfigError(message)
     return result
 
 
@@ -479,19 +571,27 @@ def _read_summary(run_dir: Path) -> dict[str, Any]:
         return {}
 
 
-def _supervise(child: subprocess.Popen, timeout_s: float | None, forward_signals: bool) -> tuple[int, bool]:
-    """Wait for the orchestrator and return (its exit status, whether a KeyboardInterrupt arrived).
+def _supervise(child: subprocess.Popen, timeout_s: float | None,
+               forward_signals: bool) -> tuple[int, bool, bool]:
+    """Wait for the orchestrator; returns (its exit status, whether a KeyboardInterrupt arrived, whether it was
+    killed by a second interrupt).
 
-    An interrupt (a forwarded signal, a KeyboardInterrupt, the timeout) reaches it as one SIGTERM, which ends
-    the run with its summary and recording; if it is not done within INTERRUPT_GRACE_S, or on a second
-    KeyboardInterrupt, it is killed (and ``run`` writes the summary from its journal)."""
+    An interrupt (a forwarded SIGINT or SIGTERM, a KeyboardInterrupt, the timeout) reaches it as one SIGTERM,
+    which ends the run with its summary and recording. A second interrupt kills it at once, and so does
+    INTERRUPT_GRACE_S passing; ``run`` then writes the summary from its journal."""
     stop_at: float | None = None
+    forced = False
 
     def interrupt() -> None:
-        nonlocal stop_at
-        if stop_at is None and child.poll() is None:
+        nonlocal stop_at, forced
+        if child.poll() is not None:
+            return
+        if stop_at is None:
             child.send_signal(signal.SIGTERM)
             stop_at = time.monotonic() + INTERRUPT_GRACE_S
+        else:  # the second one: no more waiting
+            forced = True
+            child.kill()
 
     previous = {}
     if forward_signals:
@@ -501,17 +601,18 @@ def _supervise(child: subprocess.Popen, timeout_s: float | None, forward_signals
     keyboard = False
     try:
         while True:
+            # never a wait without a timeout: a signal handler's kill must be seen (a blocking wait resumes)
             limits = [x for x in (deadline if stop_at is None else None, stop_at) if x is not None]
+            wait = min(max(min(limits) - time.monotonic(), 0.0), 0.2) if limits else 0.2
             try:
-                return child.wait(timeout=max(min(limits) - time.monotonic(), 0.0) if limits else None), keyboard
+                return child.wait(timeout=wait), keyboard, forced
             except subprocess.TimeoutExpired:
-                if stop_at is not None and time.monotonic() >= stop_at:
+                now = time.monotonic()
+                if stop_at is not None and now >= stop_at:
                     child.kill()
-                else:
+                elif stop_at is None and deadline is not None and now >= deadline:
                     interrupt()
             except KeyboardInterrupt:
-                if keyboard:
-                    child.kill()
                 keyboard = True
                 interrupt()
     finally:

@@ -18,6 +18,35 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+ORCHESTRATOR_PID_ENV = "BERTH_ORCHESTRATOR_PID"
+"""Set by the orchestrator for the participants it spawns: when it is no longer their parent, they leave."""
+ORPHAN_GRACE_S = 1.0
+"""Wall seconds a spawned participant whose orchestrator is gone gets to leave by itself before it exits."""
+
+
+def orphaned() -> bool:
+    """A spawned participant whose orchestrator is gone (killed, crashed): its parent process changed."""
+    pid = os.environ.get(ORCHESTRATOR_PID_ENV)
+    return bool(pid) and os.getppid() != int(pid)
+
+
+def _leave_when_orphaned() -> None:
+    """A spawned participant leaves within about ORPHAN_GRACE_S of losing its orchestrator in any phase: still
+    importing, joining, or stuck in work that does not look at ``should_stop`` (a long solve)."""
+    since = None
+    while True:
+        time.sleep(0.1)
+        if orphaned():
+            since = since or time.monotonic()
+            if time.monotonic() - since >= ORPHAN_GRACE_S:
+                os.write(2, f"berth participant (pid {os.getpid()}): the orchestrator that started it is gone; "
+                            "leaving\n".encode())
+                os._exit(3)
+
+
+if os.environ.get(ORCHESTRATOR_PID_ENV):  # here, before the imports below, which take a second
+    threading.Thread(target=_leave_when_orphaned, name="orphan-watch", daemon=True).start()
+
 from .auth import RunSecret, SecretError
 from .bus import Bus, ZenohOptions, add_zenoh_args, zenoh_options_from_args
 from .keys import validate_run_id
@@ -25,17 +54,8 @@ from .recording import Recorder, bus_sink
 from .scenario import Scenario, scenario_from_dict
 from .types import Event, ParticipantInfo, RunInfo
 
-ORCHESTRATOR_PID_ENV = "BERTH_ORCHESTRATOR_PID"
-"""Set by the orchestrator for the participants it spawns: when it is no longer their parent, they leave."""
-
 __all__ = ["ORCHESTRATOR_PID_ENV", "orphaned", "ParticipantArgs", "add_participant_args", "participant_args", "Participant", "join_run", "setup_logging",
            "participant_main", "serve"]
-
-
-def orphaned() -> bool:
-    """A spawned participant whose orchestrator is gone (killed, crashed): its parent process changed."""
-    pid = os.environ.get(ORCHESTRATOR_PID_ENV)
-    return bool(pid) and os.getppid() != int(pid)
 
 
 @dataclass(frozen=True)

@@ -985,6 +985,25 @@ def prepare(opts: RunOptions) -> tuple[Scenario, str, Path]:
     return sc, run_id, Path(opts.out_dir or Path("runs") / run_id)
 
 
+def _guard_sink(run: _Run) -> None:
+    """The orchestrator's recording segments: a full disk while writing one ends the run (``DiskFull``, naming the
+    segment; the segment cut short is removed)."""
+    sink = run.recorder.sink
+
+    def guarded(data: bytes, seq: int, final: bool) -> None:
+        try:
+            sink(data, seq, final)
+        except OSError as exc:
+            if exc.errno not in DISK_FULL:
+                raise
+            name = f"parts/{run.recorder.role}-{seq:05d}.rrd"  # messages.recording.file_sink's name
+            (run.out / name).unlink(missing_ok=True)
+            run.journal.note_full(name)
+            raise DiskFull(disk_full_message(name, run.out, f" at t = {run.k * run.h:.1f} s")) from None
+
+    run.recorder.sink = guarded
+
+
 def other_orchestrator(run: _Run) -> str | None:
     """Another live orchestrator of this run's id on the network this one joined, as one line naming the run id
     and who answered, or None. Two orchestrators of one run id would take each other's participants (silent
@@ -1044,6 +1063,7 @@ def main(opts: RunOptions) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     handler = _setup_logging(out_dir)
     run = _Run(sc, opts, run_id, out_dir)
+    _guard_sink(run)
     code = EXIT_FAILURE
     try:
         _log.info("run %s: scenario %s, pace %s, out %s", run_id, sc.source, run.pace, out_dir)
@@ -1108,7 +1128,7 @@ def main(opts: RunOptions) -> int:
         code = EXIT_FAILURE
     except Exception as exc:
         if isinstance(exc, OSError) and exc.errno in DISK_FULL:  # e.g. a recording segment: the run ends here
-            name = Path(exc.filename).name if getattr(exc, "filename", None) else "the run directory"
+            name = Path(exc.filename).name if getattr(exc, "filename", None) else "files"
             if name.endswith(".rrd") and Path(exc.filename).parent == run.parts:
                 Path(exc.filename).unlink(missing_ok=True)  # a segment cut short
                 name = f"parts/{name}"
@@ -1234,9 +1254,9 @@ def _finish(run: _Run, wall_start: float) -> dict:
 
     def disk_full(exc: BaseException, name: str) -> bool:
         nonlocal full
-        if isinstance(exc, OSError) and exc.errno in DISK_FULL:
-            full = full or name
+        if isinstance(exc, DiskFull) or (isinstance(exc, OSError) and exc.errno in DISK_FULL):
             run.journal.note_full(name)
+            full = full or run.journal.full
             return True
         return False
 
