@@ -19,9 +19,11 @@ anything starts), writes the resulting scenario to ``RUN_DIR/scenario.json`` and
 child process on it. The child steps the plant and spawns the participants; this process stands behind it:
 a Ctrl-C, a SIGTERM (from the command line) or ``timeout_s`` ends the run as ``interrupted`` with its summary
 and recording written, and an orchestrator that dies (a segfault in an in-process plant FMU) still gets its
-summary, trajectory and recording from the journal it kept (``orchestrator.run.postmortem``). Every run has
-its own run id, loopback endpoint, FMU unpack folder and run directory, so runs side by side (threads,
-``pytest -n``) do not meet.
+summary, trajectory and recording from the journal it kept (``orchestrator.run.postmortem``); so does a second
+interrupt, which kills the orchestrator at once. Every run has its own run id, loopback endpoint, FMU unpack
+folder and run directory, so runs side by side (threads, ``pytest -n``) do not meet: a run locks its directory
+(``RUN_DIR/.lock``) and a second run into it fails with ``RunSetupError``; a finished run's directory may be
+used again (its old artefacts are removed first).
 """
 from __future__ import annotations
 
@@ -485,9 +487,10 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
       message, as the command line reports it; False returns the result (``berth run`` does).
     forward_signals: SIGINT/SIGTERM to this process end the run (as ``berth run``); needs the main thread.
 
-    Raises ``ScenarioError`` (bad scenario or override), ``RunSetupError`` (unusable run directory or
-    option), ``PlantConfigError``; a KeyboardInterrupt interrupts the run, waits for its summary, and is
-    raised again.
+    Raises ``ScenarioError`` (bad scenario or override), ``RunSetupError`` (a run directory that is not
+    writable or in use by a live run, a run id another orchestrator on the network has, a bad option),
+    ``PlantConfigError``; a KeyboardInterrupt interrupts the run, waits for its summary (a second one stops
+    waiting), and is raised again.
     """
     sc = resolve(scenario, plant=plant, method=method, current=current, max_time_s=max_time_s, pace=pace,
                  realtime_factor=realtime_factor, plant_place=plant_place, dynamic_obstacles=dynamic_obstacles,

@@ -4,7 +4,8 @@ process that ``berth.api.run`` starts.
 ``berth run`` parses its options into a call of ``berth.api.run``, which applies the overrides, writes the
 run's ``scenario.json`` and starts this same module as its child with ``--resolved`` (and
 ``BERTH_SUPERVISED=1``): the orchestrator proper. SIGINT and SIGTERM to ``berth run`` reach the orchestrator
-as one interrupt (it ends the run as ``interrupted``: zero thrust, summary, recording, exit 3). If the
+as one interrupt (it ends the run as ``interrupted``: zero thrust, summary, recording, exit 3); a second one
+kills it, and ``berth.api.run`` writes the summary from its journal (``interrupted``, forced). If the
 orchestrator process dies instead of exiting (a segmentation fault in a plant FMU it steps in process, or its
 plant guard killing it because the FMU hangs in doStep), ``berth.api.run`` writes the run's summary,
 trajectory and recording from what the orchestrator journaled as it went (``orchestrator.run.postmortem``)

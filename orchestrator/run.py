@@ -1133,7 +1133,8 @@ def main(opts: RunOptions) -> int:
                 Path(exc.filename).unlink(missing_ok=True)  # a segment cut short
                 name = f"parts/{name}"
             run.journal.note_full(name)
-            run.exit_reason, run.failure = "disk_full", disk_full_message(name, out_dir, f" at t = {run.k * run.h:.1f} s")
+            run.exit_reason = "disk_full"
+            run.failure = disk_full_message(name, out_dir, f" at t = {run.k * run.h:.1f} s")
             _log.error("%s", run.failure)
             run.event("disk_full", run.failure)
         else:  # a bug: still write what we have
@@ -1242,7 +1243,9 @@ def _finish(run: _Run, wall_start: float) -> dict:
                         break
                     if item[0] == "event":
                         run._record_event(item[1])
-                run.supervisor.stop()
+                # who sent no final segment (lost, stalled, never joined, hung) is not waited for
+                run.supervisor.stop(quick=tuple(r for r in run.supervisor.participants
+                                                if r not in run.collector.final))
     except Exception:
         _log.exception("error while stopping participants")
     if run.plant is not None and run.k > 0 and len(run.series.t) == run.k:

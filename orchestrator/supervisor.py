@@ -174,22 +174,23 @@ class Supervisor:
     def why_lost(self, role: str) -> str:
         return self._why_lost(self.participants[role])
 
-    def stop(self, grace_s: float = 10.0, gone_grace_s: float = 0.5) -> None:
-        """Wait for spawned participants to exit by themselves (after run_end), then kill (SIGKILL) what has not
-        exited: a participant still in the run gets ``grace_s``; one whose token is gone (lost, frozen, never
-        joined, or already leaving) ``gone_grace_s``. A frozen process would ignore anything gentler."""
+    def stop(self, grace_s: float = 10.0, quick: tuple[str, ...] = (), quick_grace_s: float = 0.5) -> None:
+        """Wait for spawned participants to exit by themselves (after run_end), then kill (SIGKILL: a frozen
+        process ignores anything gentler) what has not exited. A participant gets ``grace_s``; one that never
+        joined, or is named in ``quick`` (lost, stalled, hung: no final recording segment), ``quick_grace_s``."""
         self._running = False
         start = time.monotonic()
         for h in self.participants.values():
             p = h.process
             if p is None:
                 continue
-            deadline = start + (grace_s if h.alive else gone_grace_s)
+            fast = h.role in quick or h.info is None
+            deadline = start + (quick_grace_s if fast else grace_s)
             try:
                 p.wait(timeout=max(0.05, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 _log.warning("%s (pid %d) did not exit %s; killing it", h.role, p.pid,
-                             "after run_end" if h.alive else "after its token was gone")
+                             "after run_end" if not fast else "(it never joined, was lost or sent no final segment)")
                 p.kill()
                 try:
                     p.wait(timeout=2)
