@@ -1253,7 +1253,7 @@ def _finish(run: _Run, wall_start: float) -> dict:
             run.record_state(*run.read_state())
         except Exception:
             _log.warning("could not read the plant's state after the last step")
-    full = run.journal.full or ("parts/" if run.collector.disk_full else None)
+    full = run.journal.full or ("a recording segment (parts/)" if run.collector.disk_full else None)
 
     def disk_full(exc: BaseException, name: str) -> bool:
         nonlocal full
@@ -1268,13 +1268,13 @@ def _finish(run: _Run, wall_start: float) -> dict:
     try:
         run.flush_series()
     except Exception as exc:
-        if not disk_full(exc, "parts/"):
+        if not disk_full(exc, "a recording segment (parts/)"):
             _log.exception("error while flushing the recording")
     run.ignored.final()  # the counts of ignored commands, into run.log and the bad_message events
     try:
         run.recorder.close()
     except Exception as exc:
-        if not disk_full(exc, "parts/"):
+        if not disk_full(exc, "a recording segment (parts/)"):
             _log.exception("error while closing the recording")
     if run.plant is not None:
         run.plant.close()
@@ -1303,18 +1303,18 @@ def _finish(run: _Run, wall_start: float) -> dict:
             else:
                 _log.exception("could not merge the recording")
                 recording["error"] = str(exc)
-    try:
+    try:  # atomic: if the disk is too full for it, the journal's trajectory.csv stays (its complete lines)
         run.journal.close()
-        if not full:  # on a full disk the journal's trajectory.csv stays: its complete lines
-            write_trajectory(run.out / "trajectory.csv", run.series, run.commands)
+        write_trajectory(run.out / "trajectory.csv", run.series, run.commands)
     except Exception as exc:
         if not disk_full(exc, "trajectory.csv"):
             _log.exception("could not write the trajectory")
     if full and run.exit_reason != "disk_full":  # the run ended otherwise, but its files could not be written
+        ended = run.failure or run.exit_reason
         run.exit_reason = "disk_full"
-        run.failure = disk_full_message(full, run.out) + (f" (the run had ended: {run.failure or run.exit_reason})")
-        run._record_event(Event(step=run.k, t=run.k * run.h, kind="disk_full", source="orchestrator",
-                                message=run.failure))
+        run.failure = disk_full_message(full, run.out) + f" (the run had ended: {ended})"
+        run.events.append({"step": run.k, "t": run.k * run.h, "kind": "disk_full", "source": "orchestrator",
+                           "message": run.failure})  # the recording is closed, the journal full
     summary = run.summary(time.monotonic() - wall_start)
     summary["recording"] = recording
     if full:
