@@ -10,8 +10,10 @@ from __future__ import annotations
 import logging
 import os
 import queue
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -168,8 +170,16 @@ class Supervisor:
             h.process.kill()
             try:
                 h.process.wait(timeout=2)
+                self._remove_private(h.process.pid)
             except subprocess.TimeoutExpired:
                 pass
+
+    @staticmethod
+    def _remove_private(pid: int) -> None:
+        """The private temporary folders of a participant process that was killed (``berth-plant-<pid>-*``: the
+        plant's FMU unpack folder); one that exits by itself removes its own."""
+        for path in Path(tempfile.gettempdir()).glob(f"berth-plant-{pid}-*"):
+            shutil.rmtree(path, ignore_errors=True)
 
     def why_lost(self, role: str) -> str:
         return self._why_lost(self.participants[role])
@@ -196,6 +206,8 @@ class Supervisor:
                     p.wait(timeout=2)
                 except subprocess.TimeoutExpired:  # pragma: no cover: SIGKILL is not refused
                     _log.error("%s (pid %d) did not die on SIGKILL", h.role, p.pid)
+            if p.returncode is not None and p.returncode < 0:  # killed (by us or by a signal)
+                self._remove_private(p.pid)
 
     def wait_alive_gone(self, role: str, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import faulthandler
 import logging
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -35,7 +36,8 @@ def run_participant(p: Participant, fmu: str | None = None) -> int:
     sc = p.scenario
     path = plant_path(sc, fmu)
     requests = p.bus.subscribe_queue(p.bus.keys.plant_step, PlantStep)
-    unzip = Path(tempfile.mkdtemp(prefix=f"berth-plant-{p.run_info.run}-"))
+    # private to this process; named by its pid, so that the orchestrator removes it if it has to kill it
+    unzip = Path(tempfile.mkdtemp(prefix=f"berth-plant-{os.getpid()}-"))
     faulthandler.enable()  # a crash in the FMU's native code leaves its Python stack in plant.log
     p.ready()  # before opening the FMU: requests wait in the queue; see the module docstring
     plant, error = None, ""
