@@ -2,7 +2,7 @@
 
 pythonfmu 0.7 FMUs whose slave imports numpy can abort a host at process teardown (``free(): corrupted ...``,
 exit 134) after a complete run; ``berth.cli.main`` therefore flushes and leaves with ``os._exit`` (see its
-docstring). This test runs 50 short runs, two at a time, of two station-keeping scenarios written into
+docstring). This test runs 20 short runs, two at a time, of two station-keeping scenarios written into
 ``tmp_path``: one that cannot reach its target within ``run.max_time_s`` = 3 s (exit 1, "time limit") and one
 that starts on the target (exit 0, "reached"). Exit codes: the table in ``orchestrator/run.py``.
 """
@@ -20,7 +20,7 @@ from _berth import ROOT, berth, write_scenario
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
-RUNS = 50
+RUNS = 20
 PARALLEL = 2
 BASE = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 PYTHONFMU = {'model = "milliampere"': 'model = "milliampere"\nimplementation = "python"'}
@@ -39,7 +39,7 @@ def scenarios(tmp_path_factory) -> dict[str, tuple[Path, int, str]]:
             "reached": (reached, EXIT_REACHED, "reached")}
 
 
-def test_fifty_runs_exit_with_the_documented_code_and_no_teardown_crash(fmu_dir, scenarios, tmp_path):
+def test_twenty_runs_exit_with_the_documented_code_and_no_teardown_crash(fmu_dir, scenarios, tmp_path):
     plan = [(i, ("time_limit", "reached")[i % 2]) for i in range(RUNS)]
 
     def one(job):

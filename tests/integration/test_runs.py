@@ -215,7 +215,10 @@ def test_participant_started_by_hand_joins_with_no_spawn(fmu_dir, tmp_path):
     out = tmp_path / "run"
     orch = berth_popen("run", MILLI, "--out", out, "--run-id", "by-hand", "--no-spawn", "--listen", endpoint,
                        "--max-time", "120", fmu_dir=fmu_dir, log=tmp_path / "o.log")
-    ctrl = berth_popen("controller", "--run", "by-hand", "--connect", endpoint, fmu_dir=fmu_dir, log=tmp_path / "c.log")
+    # berth run writes the run's secret for hand-started participants and prints how to start them
+    wait_for_text(tmp_path / "o.log", f"--secret-file {(out / 'secret').resolve()}")
+    ctrl = berth_popen("controller", "--run", "by-hand", "--connect", endpoint, "--secret-file", out / "secret",
+                       fmu_dir=fmu_dir, log=tmp_path / "c.log")
     try:
         rc = orch.wait(timeout=300)
         crc = ctrl.wait(timeout=30)
