@@ -177,8 +177,6 @@ class Bus:
     _lock: threading.Lock = field(default_factory=threading.Lock)
     signer: Signer | None = None
     """Signs what this session publishes and checks what it receives; None only for tests of the bus itself."""
-    _private: str | None = None
-    """A private folder (the Zenoh password dictionary), removed on close."""
     rejected: RateLimited = field(default_factory=lambda: RateLimited(_log))
 
     @classmethod
@@ -192,7 +190,7 @@ class Bus:
         if opts.mode == "auto":
             opts = replace(opts, mode="router" if signer.role == "orchestrator" else "client")
         private = tempfile.mkdtemp(prefix="berth-zenoh-")
-        try:
+        try:  # Zenoh reads the password dictionary when the session opens: the file lives only that long
             dictionary = Path(private) / "users"
             fd = os.open(dictionary, os.O_WRONLY | os.O_CREAT, 0o600)
             with os.fdopen(fd, "w") as fh:
@@ -204,10 +202,9 @@ class Bus:
             acl = access_control(run) if opts.listen and not opts.connect else None
             session = zenoh.open(zenoh_config(opts, (signer.role, secret.zenoh_password(signer.role),
                                                      str(dictionary)), acl))
-        except BaseException:
+        finally:
             shutil.rmtree(private, ignore_errors=True)
-            raise
-        return cls(session, RunKeys(run), log, signer=signer, _private=private, rejected=RateLimited(log))
+        return cls(session, RunKeys(run), log, signer=signer, rejected=RateLimited(log))
 
     # -- authentication ---------------------------------------------------------------------------
     def _sign(self, key: str, payload: bytes, attachment: bytes | None) -> bytes | None:
@@ -362,9 +359,6 @@ class Bus:
             self.session.close()
         except Exception:
             pass
-        if self._private is not None:
-            shutil.rmtree(self._private, ignore_errors=True)
-            self._private = None
         self.rejected.summary("rejected samples")
 
     def __enter__(self) -> "Bus":
