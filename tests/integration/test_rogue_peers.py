@@ -285,3 +285,15 @@ def test_mutual_tls_is_three_flags_and_the_run_is_unchanged(fmu_dir, tmp_path):
     res = berth_cli("run", sk, "--max-time", "1", "--out", tmp_path / "half", "--tls-ca", ca, fmu_dir=fmu_dir,
                     check_rc=2)
     assert "needs all three of --tls-ca, --tls-cert and --tls-key" in res.stdout
+
+
+def test_zenoh_config_reaches_the_spawned_participants(fmu_dir, tmp_path):
+    """A user's Zenoh configuration file applies to every session of the run, not only the orchestrator's (a
+    TLS or transport setting there would otherwise lock its own participants out)."""
+    conf = tmp_path / "zenoh.json5"
+    conf.write_text('{ transport: { unicast: { max_links: 1, open_timeout: 10000 } } }\n')
+    sk = ROOT / "scenarios" / "milliampere_station_keeping.toml"
+    berth_cli("run", sk, "--max-time", "2", "--out", tmp_path / "run", "--zenoh-config", conf, fmu_dir=fmu_dir,
+              check_rc=1)
+    spawned = [line for line in (tmp_path / "run" / "run.log").read_text().splitlines() if "spawned" in line]
+    assert spawned and all(f"--zenoh-config {conf.resolve()}" in line for line in spawned), spawned
