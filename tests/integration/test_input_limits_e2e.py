@@ -16,14 +16,13 @@ import json
 import math
 import queue
 import re
-import subprocess
-import sys
-import textwrap
 import threading
 import time
 import zipfile
 
 import pytest
+
+from plants.holding import build_holding_plant
 
 from messages.errors import ScenarioError
 from plant.errors import PlantConfigError
@@ -112,26 +111,17 @@ class Rogue(threading.Thread):
         self.sent[kind] += 1
 
 
-def _authenticated() -> bool:
-    try:
-        import messages.auth  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def _clean_and_rogue_runs(fmu_dir, base):
     from messages.bus import ZenohOptions, free_tcp_endpoint
 
     clean = run_once(base / "clean", HOLD, fmu_dir=fmu_dir, run_id="limits-clean", max_time_s=ROGUE_RUN_S)
     endpoint, run_id = free_tcp_endpoint(), "limits-rogue"
     (base / "rogue").mkdir()
-    changes, secret_file = {}, None
-    if _authenticated():  # the rogue holds the run's secret (see the module docstring)
-        from messages.auth import RunSecret
+    from messages.auth import RunSecret
 
-        secret_file = RunSecret.generate().write(base / "secret")
-        changes["zenoh"] = ZenohOptions(secret_file=str(secret_file))
+    # the rogue holds the run's secret (see the module docstring): it gets past the login and the signatures
+    secret_file = RunSecret.generate().write(base / "secret")
+    changes = {"zenoh": ZenohOptions(secret_file=str(secret_file))}
     rogue = Rogue(endpoint, run_id, base / "rogue" / "console.log", secret_file)
     rogue.start()
     try:
@@ -183,8 +173,8 @@ def test_the_rogue_peers_attempts_are_logged_rate_limited_and_counted(rogue_runs
     assert re.search(rf"rejected message: berth/{rid}/command: payload of \d+ bytes is over the limit of 1048576 "
                      r"bytes for 'command' messages", log)
     assert f"rejected message: berth/{rid}/event: nested deeper than 64" in controller
-    if not _authenticated():  # else a "controller" may not publish a state: authentication drops it first
-        assert f"rejected message: berth/{rid}/state: nested deeper than 64" in controller
+    # (a deep `state` from its "controller" login never reaches the controller: the router lets only the
+    # orchestrator put states)
     # the orchestrator: the first few of each reason in full, then counts, and the totals at the end
     for reason in ("incomplete", "unknown_roles", "wrong_step"):
         assert 1 <= log.count(f"ignored a command ({reason}):") <= 3, reason
@@ -247,34 +237,6 @@ def test_count_limits_hold_for_the_api_and_the_command_line(berth_run, fmu_dir, 
 
 # -- broken FMUs ---------------------------------------------------------------------------------------------
 
-_SLAVE = '''
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-
-
-class Plain(Fmi2Slave):
-    """A plant that holds its initial pose (broken afterwards by editing its script in the FMU)."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.x = self.y = self.psi = self.u = self.v = self.r = 0.0
-        self.x0, self.y0, self.psi0 = 40.0, 22.0, 0.52
-        self.fx1 = self.fy1 = self.fx2 = self.fy2 = 0.0
-        for n in ("fx1", "fy1", "fx2", "fy2"):
-            self.register_variable(Real(n, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous))
-        for n in ("x", "y", "psi", "u", "v", "r"):
-            self.register_variable(Real(n, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.exact))
-        for n in ("x0", "y0", "psi0"):
-            self.register_variable(Real(n, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
-
-    def exit_initialization_mode(self):
-        self.x, self.y, self.psi = self.x0, self.y0, self.psi0
-
-    def do_step(self, t, h):
-        return True
-'''
-
-
 def _rewrite(src, dst, edit):
     """Copy FMU ``src`` to ``dst``, passing each member's bytes through ``edit(name, data)``."""
     with zipfile.ZipFile(src) as zi, zipfile.ZipFile(dst, "w") as zo:
@@ -292,9 +254,7 @@ def broken_fmus(fmu_dir, tmp_path_factory):
         "garbage": _rewrite(native, d / "Garbage.fmu", lambda n, b: b"not a shared library\n" * 8 if n == so else b),
         "truncated": _rewrite(native, d / "Truncated.fmu", lambda n, b: b[: len(b) // 3] if n == so else b),
     }
-    (d / "plain.py").write_text(textwrap.dedent(_SLAVE))
-    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", "plain.py", "-d", str(d)], cwd=d, check=True,
-                   capture_output=True)
+    build_holding_plant(d, "Plain")
     script = "resources/plain.py"
     out["import_error"] = _rewrite(d / "Plain.fmu", d / "ImportError.fmu", lambda n, b: (
         b"import berth_no_such_module  # a dependency the host does not have\n" + b if n == script else b))

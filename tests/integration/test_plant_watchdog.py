@@ -5,51 +5,18 @@ The same plant when it behaves gives the in-process trajectory bit for bit out o
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
-import textwrap
 from datetime import datetime
 
 import pytest
 
 from _berth import ROOT, berth, read_recording, summary, write_scenario
+from plants.holding import build_holding_plant
 
 pytestmark = pytest.mark.integration
 
 HOLD = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 TIMEOUT_S = 3.0
 
-_SLAVE = '''
-import ctypes
-import time
-
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-
-
-class {name}(Fmi2Slave):
-    """A plant that holds its initial pose, then {what} at t >= 1 s."""
-
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        self.x = self.y = self.psi = self.u = self.v = self.r = 0.0
-        self.x0, self.y0, self.psi0 = 40.0, 22.0, 0.52
-        self.fx1 = self.fy1 = self.fx2 = self.fy2 = 0.0
-        for n in ("fx1", "fy1", "fx2", "fy2"):
-            self.register_variable(Real(n, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous))
-        for n in ("x", "y", "psi", "u", "v", "r"):
-            self.register_variable(Real(n, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.exact))
-        for n in ("x0", "y0", "psi0"):
-            self.register_variable(Real(n, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed))
-
-    def exit_initialization_mode(self):
-        self.x, self.y, self.psi = self.x0, self.y0, self.psi0
-
-    def do_step(self, t, h):
-        if t >= 1.0:
-            {action}
-        return True
-'''
 ACTIONS = {"Crashing": ("crashes (SIGSEGV)", "ctypes.string_at(0)"),
            "Hanging": ("hangs", "time.sleep(3600)")}
 
@@ -58,11 +25,7 @@ ACTIONS = {"Crashing": ("crashes (SIGSEGV)", "ctypes.string_at(0)"),
 def bad_fmus(tmp_path_factory):
     out = {}
     for name, (what, action) in ACTIONS.items():
-        d = tmp_path_factory.mktemp(name)
-        (d / f"{name.lower()}.py").write_text(textwrap.dedent(_SLAVE.format(name=name, what=what, action=action)))
-        subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", f"{name.lower()}.py", "-d", str(d)],
-                       cwd=d, check=True, capture_output=True)
-        out[name] = d / f"{name}.fmu"
+        out[name] = build_holding_plant(tmp_path_factory.mktemp(name), name, what, action)
     return out
 
 

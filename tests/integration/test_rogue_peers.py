@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import tempfile
 import threading
 import time
 from pathlib import Path
@@ -16,7 +15,7 @@ import zenoh
 
 import berth
 from messages.auth import RunSecret, Signer
-from messages.bus import Bus, ZenohOptions, free_tcp_endpoint, zenoh_config
+from messages.bus import ZenohOptions, free_tcp_endpoint, zenoh_config
 from messages.codec import encode
 from messages.keys import RunKeys
 from messages.types import Event, ThrusterCommand
