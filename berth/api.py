@@ -80,9 +80,9 @@ LOCK_FILE = ".lock"
 STALE_FILES = ("summary.json", "trajectory.csv", "events.jsonl", "recording.rrd", "postmortem.json", SECRET_FILE,
                "run.log", "controller.log", "planner.log", "sensor.log", "plant.log")
 STALE_DIRS = ("parts", "fmu")
-"""What a previous run left in a run directory that is used again (``make demo`` into runs/demo): removed
-before the new run starts, so that nothing of the old run is merged into the new recording or read by a
-post-mortem."""
+"""What a previous run left in a run directory that a run of the same id uses again (``make demo`` into
+runs/demo with --run-id demo): removed before the new run starts, so that nothing of the old run is merged
+into the new recording or read by a post-mortem. A run of another id is refused there (``_remove_stale``)."""
 
 
 class RunSetupError(ValueError):
@@ -438,8 +438,26 @@ class _RunLock:
             self.fd = -1
 
 
-def _remove_stale(run_dir: Path) -> None:
-    """Remove what a previous run left in ``run_dir`` (STALE_FILES, STALE_DIRS); the caller holds its lock."""
+def _previous_run(run_dir: Path) -> str | None:
+    """The run id of a run that already ran in ``run_dir`` (its scenario.json or summary.json), if any."""
+    for name in ("summary.json", "events.jsonl", "trajectory.csv"):
+        if (run_dir / name).exists():
+            break
+    else:
+        return None
+    try:
+        return str(json.loads((run_dir / "summary.json").read_text())["run_id"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "an unknown run"
+
+
+def _remove_stale(run_dir: Path, run_id: str) -> None:
+    """Remove what a previous run of the same id left in ``run_dir`` (STALE_FILES, STALE_DIRS); the caller
+    holds its lock. A folder that holds another run's results is refused: nothing of a run is lost by accident."""
+    previous = _previous_run(run_dir)
+    if previous is not None and previous != run_id:
+        raise RunSetupError(f"run directory {run_dir} holds run {previous}: remove it, choose another --out / "
+                            f"out_dir, or run it again in place with --run-id {previous}")
     for name in STALE_FILES:
         (run_dir / name).unlink(missing_ok=True)
     for name in STALE_DIRS:
@@ -509,7 +527,7 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
         lock = _RunLock(run_dir, run_id)  # also the check that the directory is writable
-        _remove_stale(run_dir)
+        _remove_stale(run_dir, run_id)
         if zenoh.secret_file:
             RunSecret.from_file(zenoh.secret_file)  # refuse a missing or world-readable file before anything runs
         else:

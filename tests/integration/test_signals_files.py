@@ -169,7 +169,10 @@ def test_one_run_per_directory_and_run_id_and_a_reused_directory_holds_only_the_
     assert (first_dir / "parts" / "orchestrator-00001.rrd").is_file()
     (first_dir / "postmortem.json").write_text(json.dumps({"kind": "plant_lost", "message": "stale"}))
     (first_dir / "plant.log").write_text("stale\n")
-    again = run(MILLI, out_dir=first_dir, fmu_dir=fmu_dir, max_time_s=1, stdout=tmp_path / "again.log")
+    with pytest.raises(RunSetupError, match=r"holds run twin: remove it, choose another --out / out_dir, or run it "
+                                            r"again in place with --run-id twin"):
+        run(MILLI, out_dir=first_dir, fmu_dir=fmu_dir, max_time_s=1)  # another run id: nothing is lost
+    again = run(MILLI, out_dir=first_dir, run_id="twin", fmu_dir=fmu_dir, max_time_s=1, stdout=tmp_path / "again.log")
     assert again.exit_code == 1 and again.summary["steps"] == 10
     assert sorted(p.name for p in (first_dir / "parts").glob("*.rrd")) == ["controller-00000.rrd",
                                                                              "orchestrator-00000.rrd"]
@@ -180,7 +183,7 @@ def test_one_run_per_directory_and_run_id_and_a_reused_directory_holds_only_the_
     assert len(again.trajectory) == 11
     events = [json.loads(line) for line in (first_dir / "events.jsonl").read_text().splitlines()]
     assert [e["kind"] for e in events] == ["run_started", "time_limit", "run_end"]
-    assert "twin" not in (first_dir / "run.log").read_text()
+    assert "waiting for participants started by hand" not in (first_dir / "run.log").read_text()  # the old log
 
 
 # ---------------------------------------------------------------------------------------------------------
