@@ -285,8 +285,8 @@ class RunResult:
 
     @property
     def exit_reason(self) -> str:
-        """docked | reached | time_limit | participant_lost | participant_stalled | plant_error | plant_lost |
-        bad_fmu | interrupted | internal_error | no_summary."""
+        """docked | reached | time_limit | collision | participant_lost | participant_stalled | startup_failed |
+        plant_error | plant_lost | bad_fmu | bad_input | interrupted | disk_full | internal_error | no_summary."""
         return str(self.summary.get("exit_reason", "no_summary"))
 
     @property
