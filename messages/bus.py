@@ -330,8 +330,15 @@ class Bus:
 
     def query(self, selector: str, cls: type[T], timeout_s: float = 2.0) -> list[T]:
         """All valid ``cls`` replies to a query on ``selector`` within ``timeout_s``."""
+        return [msg for _, msg in self.query_replies(selector, cls, timeout_s)]
+
+    def query_replies(self, selector: str, cls: type[T], timeout_s: float = 2.0,
+                      remote_only: bool = False) -> list[tuple[str, T]]:
+        """(the replier's Zenoh id, message) of every valid ``cls`` reply to a query on ``selector`` within
+        ``timeout_s``; ``remote_only``: ask only other sessions, not this one's own queryables."""
+        where = {"allowed_destination": zenoh.Locality.REMOTE} if remote_only else {}
         out = []
-        for reply in self.session.get(selector, timeout=timeout_s):
+        for reply in self.session.get(selector, timeout=timeout_s, **where):
             if reply.ok is None:
                 continue
             payload, key_s = reply.ok.payload.to_bytes(), str(reply.ok.key_expr)
@@ -339,7 +346,7 @@ class Bus:
                 continue
             msg = safe_decode(payload, cls, key_s, self.log, self.rejected)
             if msg is not None:
-                out.append(msg)
+                out.append((str(reply.replier_id.zid) if reply.replier_id is not None else "?", msg))
         return out
 
     def close(self) -> None:

@@ -42,7 +42,7 @@ from shapely.geometry import Polygon
 from fmus.params import load_vessel
 from messages.auth import RunSecret, SecretError
 from messages.bus import Bus, ZenohOptions, free_tcp_endpoint, zenoh_args
-from messages.codec import MAX_SEGMENT_BYTES, safe_decode
+from messages.codec import MAX_SEGMENT_BYTES
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
 from messages.recording import (ENTITY, Recorder, default_blueprint, file_sink, merge_segments,
@@ -61,7 +61,7 @@ from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantLost
 from .remote_plant import RemotePlant
 from .metrics import (ContactMonitor, DockMonitor, body_velocity, clearance, describe_against, hull_vertices,
                       percentiles)
-from .supervisor import Supervisor
+from .supervisor import Supervisor, signal_name
 
 __all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_INPUT", "EXIT_FAILURE"]
 
@@ -1021,25 +1021,12 @@ def other_orchestrator(run: _Run) -> str | None:
         return None
     deadline = time.monotonic() + RUN_ID_QUERY_S
     while True:
-        asked = [(key, cls, bus.session.get(key, timeout=max(deadline - time.monotonic(), 0.05),
-                                            allowed_destination=zenoh.Locality.REMOTE))
-                 for key, cls in ((bus.keys.info("orchestrator"), ParticipantInfo), (bus.keys.scenario, RunInfo))]
         answers: dict[str, tuple[str, object]] = {}
-        for key, cls, replies in asked:
-            for reply in replies:
-                ok = reply.ok
-                if ok is None:
-                    continue
-                payload = ok.payload.to_bytes()
-                att = ok.attachment.to_bytes() if ok.attachment is not None else None
-                if not bus._check(str(ok.key_expr), payload, att)[0]:
-                    continue
-                msg = safe_decode(payload, cls, key, _log)
-                if msg is not None:
-                    zid = str(reply.replier_id.zid) if reply.replier_id is not None else "?"
-                    answers.setdefault(zid, (key, msg))
-                    if isinstance(msg, ParticipantInfo):
-                        answers[zid] = (key, msg)
+        for key, cls in ((bus.keys.info("orchestrator"), ParticipantInfo), (bus.keys.scenario, RunInfo)):
+            for zid, msg in bus.query_replies(key, cls, timeout_s=max(deadline - time.monotonic(), 0.05),
+                                              remote_only=True):
+                if zid not in answers or isinstance(msg, ParticipantInfo):  # pid and host say most
+                    answers[zid] = (key, msg)
         if answers:
             zid, (key, msg) = next(iter(answers.items()))
             who = (f"pid {msg.pid} on host {msg.host}" if isinstance(msg, ParticipantInfo)
@@ -1189,10 +1176,7 @@ def postmortem(opts: RunOptions, run_id: str, out_dir: Path, returncode: int, fo
         elif marker:
             kind, message = marker["kind"], marker["message"]
         else:
-            try:
-                name = signal.Signals(-returncode).name if returncode < 0 else f"exit code {returncode}"
-            except ValueError:
-                name = f"signal {-returncode}"
+            name = signal_name(returncode) if returncode < 0 else f"exit code {returncode}"
             message = f"the orchestrator process died ({name}) at step {run.k}"
             if sc.plant_in_process:
                 kind = "plant_lost"

@@ -105,7 +105,7 @@ class Supervisor:
                 if p is not None and p.poll() is not None:
                     if r == "plant" and p.returncode < 0:  # the plant process opens the FMU as it starts
                         raise PlantConfigError(
-                            f"the plant participant crashed ({_signal_name(p.returncode)}) while starting: the "
+                            f"the plant participant crashed ({signal_name(p.returncode)}) while starting: the "
                             f"plant FMU crashed while it was loaded; see {self.participants[r].log_path}")
                     raise StartupError(
                         f"participant {r!r} exited with code {p.returncode} before joining the run; "
@@ -217,7 +217,8 @@ class Supervisor:
         return not self.participants[role].alive
 
 
-def _signal_name(returncode: int) -> str:
+def signal_name(returncode: int) -> str:
+    """``SIGSEGV`` for a process that a signal ended (returncode -11); ``signal N`` for one Python cannot name."""
     import signal
 
     try:
