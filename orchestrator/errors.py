@@ -4,7 +4,7 @@ from __future__ import annotations
 from plant.errors import PlantConfigError, PlantError
 
 __all__ = ["CoSimError", "PlantError", "PlantConfigError", "PlantLost", "ParticipantError", "ParticipantLost",
-           "ParticipantStalled", "StartupError"]
+           "ParticipantStalled", "StartupError", "PlantCrashedStarting"]
 
 
 class CoSimError(RuntimeError):
@@ -35,6 +35,11 @@ class StartupError(CoSimError):
     """A participant did not appear, or exited, before the run started."""
 
     exit_reason = "startup_failed"
+
+
+class PlantCrashedStarting(StartupError):
+    """The plant participant's process died before it joined: it opens its FMU as it starts, so the FMU
+    crashed while it was loaded (``RemotePlant.died_loading`` says so, exit 2)."""
 
 
 class PlantLost(PlantError):

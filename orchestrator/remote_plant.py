@@ -74,6 +74,16 @@ class RemotePlant:
         self.bus = bus
         bus.subscribe(bus.keys.plant_sample, PlantSample, self._q.put)
 
+    def died_loading(self, supervisor) -> PlantConfigError:
+        """The bad-FMU error (exit 2) of a plant participant that died before its first sample: while it loaded
+        or instantiated the FMU (seen by the watchdog, or by the supervisor before the participant joined)."""
+        hd = supervisor.participants.get("plant")
+        log = f"; see {hd.log_path}" if hd is not None and hd.log_path else ""
+        return PlantConfigError(
+            f"{self.sc.source or '<scenario>'}: FMU {self.path}: the plant participant died while loading or "
+            f"instantiating it, before its first sample ({supervisor.why_lost('plant')}): a broken FMU binary?"
+            f"{log}")
+
     def start(self, supervisor) -> None:
         """Ask for sample 0; PlantConfigError (exit 2) if the plant participant could not open its FMU, or died
         before it answered (a crash while loading the FMU)."""
@@ -84,12 +94,7 @@ class RemotePlant:
         except PlantLost as exc:
             if not getattr(exc, "died", False):
                 raise
-            hd = supervisor.participants.get("plant")
-            log = f"; see {hd.log_path}" if hd is not None and hd.log_path else ""
-            raise PlantConfigError(
-                f"{self.sc.source or '<scenario>'}: FMU {self.path}: the plant participant died while loading or "
-                f"instantiating it, before its first sample ({supervisor.why_lost('plant')}): a broken FMU binary?"
-                f"{log}") from None
+            raise self.died_loading(supervisor) from None
         if smp.interface:
             self.interface.description = dict(smp.interface)
 

@@ -57,7 +57,7 @@ from plant.interface import command_roles
 from plant.setup import check_interface, open_plant, plant_path
 
 from . import SUPERVISED_ENV
-from .errors import CoSimError, ParticipantLost, ParticipantStalled, PlantLost
+from .errors import CoSimError, PlantCrashedStarting, ParticipantLost, ParticipantStalled, PlantLost
 from .remote_plant import RemotePlant
 from .metrics import (ContactMonitor, DockMonitor, body_velocity, clearance, describe_against, hull_vertices,
                       percentiles)
@@ -1082,8 +1082,10 @@ def main(opts: RunOptions) -> int:
         print(f"berth run: run id {run_id}, endpoint {endpoint}, out {out_dir}", flush=True)
         try:
             run.supervisor.start(run_id, sc.run.startup_timeout_s)
-        except PlantConfigError as exc:
-            code = _bad_plant(run, exc)
+        except PlantCrashedStarting:
+            if not isinstance(run.plant, RemotePlant):
+                raise
+            code = _bad_plant(run, run.plant.died_loading(run.supervisor))
             return code
         if isinstance(run.plant, RemotePlant):
             try:

@@ -23,7 +23,7 @@ from messages.bus import Bus
 from messages.participant import ORCHESTRATOR_PID_ENV
 from messages.types import ParticipantInfo
 
-from .errors import PlantConfigError, StartupError
+from .errors import PlantCrashedStarting, StartupError
 
 __all__ = ["Supervisor", "ParticipantHandle"]
 
@@ -104,9 +104,8 @@ class Supervisor:
                 p = self.participants[r].process
                 if p is not None and p.poll() is not None:
                     if r == "plant" and p.returncode < 0:  # the plant process opens the FMU as it starts
-                        raise PlantConfigError(
-                            f"the plant participant crashed ({signal_name(p.returncode)}) while starting: the "
-                            f"plant FMU crashed while it was loaded; see {self.participants[r].log_path}")
+                        raise PlantCrashedStarting(f"the plant participant crashed ({signal_name(p.returncode)}) "
+                                                   "while starting")
                     raise StartupError(
                         f"participant {r!r} exited with code {p.returncode} before joining the run; "
                         f"see {self.participants[r].log_path}")
