@@ -49,14 +49,16 @@ class _FmuSpec:
 
     wrapper: str
     """Wrapper module file in ``fmus/`` that defines (or, for a variant, whose subclass defines) the model."""
-    vessel: str
-    """Vessel parameter file ``fmus/data/<vessel>.toml``."""
+    vessel: str | None
+    """Vessel parameter file ``fmus/data/<vessel>.toml``, or None for an FMU that ships none."""
     model: str
     """Model name (= model identifier = FMU file name without ``.fmu``)."""
     fmi: int = 2
     """FMI major version: 2 (pythonfmu) or 3 (pythonfmu3)."""
     variant: tuple[str, str] | None = None
     """(file name, source) of a generated script subclassing the wrapper's model, or None."""
+    helpers: tuple[str, ...] | None = None
+    """Files of ``fmus/`` staged with the wrapper; None: the FMI adapter and ``_HELPERS`` (the vessel FMUs)."""
 
     @property
     def script(self) -> str:
@@ -79,6 +81,9 @@ class MilliAmpereAlt(_base.MilliAmpere):
     NAMES = _base.ALT_NAMES
 '''
 
+_THRUSTER_HELPERS = ("_fmu_component.py", "_fmu_thrusters.py", "thruster_dynamics.py", "params.py")
+"""Files the thruster FMUs stage besides their wrapper (no FMI adapter: ``_fmu_component`` is their base)."""
+
 _SPECS = {
     "MilliAmpere": _FmuSpec("fmu_milliampere.py", "milliampere", "MilliAmpere"),
     "NorthernClipper": _FmuSpec("fmu_northern_clipper.py", "northern_clipper", "NorthernClipper"),
@@ -86,11 +91,18 @@ _SPECS = {
                                variant=("fmu_milliampere_alt.py", _ALT_SCRIPT)),
     "MilliAmpere3": _FmuSpec("fmu_milliampere3.py", "milliampere", "MilliAmpere", fmi=3),
     "NorthernClipper3": _FmuSpec("fmu_northern_clipper3.py", "northern_clipper", "NorthernClipper", fmi=3),
+    "Environment": _FmuSpec("fmu_environment.py", None, "Environment",
+                            helpers=("_fmu_component.py", "environment.py")),
+    "MilliAmpereThrusters": _FmuSpec("fmu_milliampere_thrusters.py", "milliampere", "MilliAmpereThrusters",
+                                     helpers=_THRUSTER_HELPERS),
+    "NorthernClipperThrusters": _FmuSpec("fmu_northern_clipper_thrusters.py", "northern_clipper",
+                                         "NorthernClipperThrusters", helpers=_THRUSTER_HELPERS),
 }
 
 FMU_NAMES = tuple(_SPECS)
 """Every FMU this module can build."""
-DEFAULT_NAMES = ("MilliAmpere", "NorthernClipper", "MilliAmpere3", "NorthernClipper3")
+DEFAULT_NAMES = ("MilliAmpere", "NorthernClipper", "MilliAmpere3", "NorthernClipper3", "Environment",
+                 "MilliAmpereThrusters", "NorthernClipperThrusters")
 """The FMUs built when no names are given."""
 
 
@@ -139,9 +151,10 @@ def validate(path: Path | str) -> list[str]:
 
 def _sources(name: str, spec: _FmuSpec) -> dict[str, bytes]:
     """File name in the staging folder -> content, for every file the FMU bundles."""
-    adapter = _BUILDER[spec.fmi][1]
-    files = {f: (_HERE / f).read_bytes() for f in (spec.wrapper, adapter, *_HELPERS)}
-    files[f"data/{spec.vessel}.toml"] = (_HERE / "data" / f"{spec.vessel}.toml").read_bytes()
+    helpers = (_BUILDER[spec.fmi][1], *_HELPERS) if spec.helpers is None else spec.helpers
+    files = {f: (_HERE / f).read_bytes() for f in (spec.wrapper, *helpers)}
+    if spec.vessel is not None:
+        files[f"data/{spec.vessel}.toml"] = (_HERE / "data" / f"{spec.vessel}.toml").read_bytes()
     if spec.variant is not None:
         files[spec.variant[0]] = spec.variant[1].encode()
     return files
@@ -172,7 +185,8 @@ def _build_one(name: str, spec: _FmuSpec, target: Path, stamp: str) -> None:
         sources = _sources(name, spec)
         for fname, content in sources.items():
             (stage / fname).write_bytes(content)
-        project_files = [f for f in sources if f != spec.script and not f.startswith("data/")] + ["data"]
+        project_files = [f for f in sources if f != spec.script and not f.startswith("data/")]
+        project_files += ["data"] if spec.vessel is not None else []
         out = Path(tmp) / "out"
         partial = out / f"{spec.model}.fmu"  # both builders name the FMU after the model identifier
         cmd = [sys.executable, "-m", _BUILDER[spec.fmi][0], "build", "-f", spec.script, "-d", str(out),
