@@ -15,6 +15,10 @@ h) computes them for t + h from the inputs present). ``to_xml`` adds what python
 = 1-based ModelVariables indices, ``""`` = none) and ``ModelStructure/InitialUnknowns`` (the same inputs plus the
 parameters the output's initial value depends on, ``INITIAL_DEPENDENCIES``).
 
+pythonfmu 0.7 makes every exception a slave raises a fatal status and then mishandles the references of the
+freed instance (see ``_hold_for_fatal``): the slave raises only where the FMI call must fail (bad parameters at
+exitInitializationMode, a foreign FMU state) and holds those references first; doStep never raises.
+
 This module imports only the standard library and pythonfmu (no numpy, no vessel modules), so an FMU built on it
 stages just its own files. Inside an FMU it is a top-level module in ``resources/`` (see FACTS.md).
 """
@@ -51,6 +55,7 @@ DEFAULT_EXPERIMENT = {"startTime": 0, "stopTime": 600, "stepSize": 0.1}
 """As the vessels' (``_fmu_core.DEFAULT_EXPERIMENT``)."""
 
 _HELD_GLOBALS: list[dict] = []
+_HELD_AFTER_FATAL: list[tuple] = []
 
 
 def hold_module_globals(namespace: dict) -> None:
@@ -111,6 +116,7 @@ class ComponentSlave(Fmi2Slave):
             step_size=DEFAULT_EXPERIMENT["stepSize"])
         self._table = tuple(self._variables())
         self._check_table()
+        self._inputs, self._parameters = self._names("input"), self._names("parameter")
         self._v: dict[str, float] = {var.name: float(var.start) for var in self._table}
         self._time = 0.0
         self._mode = "instantiated"  # -> "initialization" -> "step"
@@ -166,7 +172,7 @@ class ComponentSlave(Fmi2Slave):
             # Inputs and parameters may still change: the outputs at the start time follow them.
             try:
                 self._commit(*self._outputs_at_start(self._time))
-            except ValueError:
+            except Exception:  # never an exception into pythonfmu (see _hold_for_fatal)
                 pass  # reported at exitInitializationMode
         return self._v[name]
 
@@ -178,6 +184,13 @@ class ComponentSlave(Fmi2Slave):
         self.log(message, Fmi2Status.error)
         return False
 
+    def _hold_for_fatal(self) -> None:
+        # pythonfmu 0.7 turns an exception into status fatal and releases its references to the slave class,
+        # the instance and its log queue, then releases them a second time at fmi2FreeInstance (its
+        # handle_py_exception and destructor both call cleanPyObject): without one extra reference each, freeing
+        # the failed instance corrupts the interpreter and the next instantiation segfaults. Leaks one instance.
+        _HELD_AFTER_FATAL.append((type(self), self, self.log_queue))
+
     # --- life cycle ---------------------------------------------------------------------------------------
     def setup_experiment(self, start_time: float, stop_time: float | None, tolerance: float | None) -> None:
         self._time = float(start_time)
@@ -187,13 +200,14 @@ class ComponentSlave(Fmi2Slave):
 
     def exit_initialization_mode(self) -> None:
         try:
-            for name in self._names("input") + self._names("parameter"):
+            for name in self._inputs + self._parameters:
                 if not math.isfinite(self._v[name]):
                     raise ValueError(f"{self.modelName}: {name} = {self._v[name]!r} is not finite")
             outputs, internal = self._outputs_at_start(self._time)
             self._check_outputs(outputs, f"at initialization (t = {self._time:g} s)")
-        except ValueError as exc:  # initialization fails (pythonfmu: error status); the log says why
+        except ValueError as exc:  # initialization fails; the log says why
             self._fail(f"{self.modelName}: initialization failed: {exc}")
+            self._hold_for_fatal()
             raise
         self._commit(outputs, internal)
         self._mode = "step"
@@ -206,7 +220,7 @@ class ComponentSlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._mode != "step":
             return self._fail(f"{self.modelName}: doStep at t = {current_time:g} s before initialization")
-        for name in self._names("input"):
+        for name in self._inputs:
             value = self._v[name]
             if not math.isfinite(value):
                 return self._fail(f"{self.modelName}: input {name} = {value!r} at t = {current_time:g} s is not "
@@ -216,7 +230,7 @@ class ComponentSlave(Fmi2Slave):
         try:
             outputs, internal = self._step(float(current_time), float(step_size))
             self._check_outputs(outputs, f"in the step from t = {current_time:g} s")
-        except ValueError as exc:
+        except Exception as exc:  # never an exception into pythonfmu (see _hold_for_fatal): Discard instead
             return self._fail(f"{self.modelName}: doStep at t = {current_time:g} s refused: {exc}")
         self._commit(outputs, internal)
         self._time = float(current_time) + float(step_size)
@@ -228,10 +242,14 @@ class ComponentSlave(Fmi2Slave):
         return {"time": self._time, "mode": self._mode, "values": dict(self._v), "internal": dict(self._internal)}
 
     def _set_fmu_state(self, state: dict[str, Any]) -> None:
-        self._time = float(state["time"])
-        self._mode = str(state["mode"])
-        self._v = {name: float(value) for name, value in state["values"].items()}
-        self._internal = dict(state["internal"])
+        try:
+            values = {name: float(state["values"][name]) for name in self._v}
+            time, mode, internal = float(state["time"]), str(state["mode"]), dict(state["internal"])
+        except Exception as exc:  # not a state of this FMU: fatal, as pythonfmu makes every exception
+            self._fail(f"{self.modelName}: setFMUstate: not a state of this FMU ({exc!r})")
+            self._hold_for_fatal()
+            raise
+        self._time, self._mode, self._v, self._internal = time, mode, values, internal
 
     # --- model description --------------------------------------------------------------------------------
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:

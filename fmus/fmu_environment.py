@@ -80,6 +80,7 @@ WIND_PARAMETERS = (
     Var("c_n", "parameter", "1", 0.1, "Yaw wind coefficient c_n: C_N = c_n sin(2 gamma_rw) (Fossen: 0.05-0.20)"),
 )
 
+_PARAMETERS = CURRENT_PARAMETERS + WIND_PARAMETERS
 _INPUTS = ("psi", "u", "v")
 _CURRENT_OUT = ("current_speed", "current_direction")
 _WIND_OUT = ("X_wind", "Y_wind", "N_wind")
@@ -106,10 +107,19 @@ class Environment(ComponentSlave):
         **dict.fromkeys(_WIND_OUT, _INPUTS + tuple(p.name for p in WIND_PARAMETERS)),
     }
 
+    def _models(self) -> tuple[CurrentProfile, WindModel]:
+        # Built once per parameter set (the parameters are fixed after initialization), checked on each use.
+        v = self._v
+        key = tuple(v[p.name] for p in _PARAMETERS)
+        if key != getattr(self, "_models_key", None):
+            self._models_cache = (CurrentProfile(**{p.name: v[p.name] for p in CURRENT_PARAMETERS}),
+                                  WindModel(**{p.name: v[p.name] for p in WIND_PARAMETERS}))
+            self._models_key = key
+        return self._models_cache
+
     def _outputs(self, t: float) -> tuple[dict[str, float], dict]:
         v = self._v
-        current = CurrentProfile(**{p.name: v[p.name] for p in CURRENT_PARAMETERS})
-        wind = WindModel(**{p.name: v[p.name] for p in WIND_PARAMETERS})
+        current, wind = self._models()
         speed, direction = current.at(t)
         X, Y, N = wind.loads(v["psi"], v["u"], v["v"])
         return {"current_speed": speed, "current_direction": direction, "X_wind": X, "Y_wind": Y, "N_wind": N}, {}
