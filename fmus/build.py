@@ -12,6 +12,11 @@ FMI 2.0 FMUs go to ``<dest>/<Name>.fmu``, the FMI 3.0 builds of the same models 
 ``NorthernClipper3``) to ``<dest>/fmi3/MilliAmpere.fmu`` and ``<dest>/fmi3/NorthernClipper.fmu``: the model
 name, and so the file name, is the same in both FMI versions.
 
+The plant library's FMI 2.0 component FMUs (``Environment``, ``MilliAmpereThrusters``,
+``NorthernClipperThrusters``) stage their own files (``_FmuSpec.helpers``: ``_fmu_component`` as their pythonfmu
+base instead of the vessels' FMI adapter, core and dynamics) and, the thrusters only, ``params.py`` and the
+vessel's TOML for their default force limits.
+
     python -m fmus.build [--dest DIR] [--names MilliAmpere NorthernClipper3 ...] [--force] [-v]
 """
 from __future__ import annotations
