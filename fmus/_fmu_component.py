@@ -2,9 +2,10 @@
 
 ``ComponentSlave`` registers a class-level variable table (``VARIABLES``: inputs, then outputs, then parameters;
 the value reference of a variable is its position, its ModelVariables index that plus 1), keeps every value and
-the subclass's internal state in the FMU state (get/set/serialize), and turns a non-finite input, a bad parameter
-or a non-finite result into a failed doStep with a logged message (``do_step`` returns False: Discard, as
-``_fmu_core.VesselCore.do_step``) and the outputs of the last good step, never NaN outputs.
+the subclass's internal state in the FMU state (get/set/serialize), and turns a non-finite input or result into
+a failed doStep with a logged message (``do_step`` returns False: Discard, as ``_fmu_core.VesselCore.do_step``)
+and the outputs of the last good step, never NaN outputs; a bad or non-finite parameter fails
+exitInitializationMode (logged; pythonfmu reports it as fatal).
 
 Outputs are ``initial="calculated"``: they are a function of time, the inputs and the parameters, computed by the
 subclass's ``_outputs_at_start`` (at initialization: evaluated afresh on every get while in initialization mode,
