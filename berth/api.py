@@ -115,8 +115,9 @@ def override(sc: Scenario, **sections: Mapping[str, Any]) -> Scenario:
 
 @dataclass(frozen=True)
 class Plant:
-    """A plant FMU and how its variables map onto Berth's roles: the ``[vessel]`` keys of a scenario that
-    describe the plant (``fmu``, ``inputs``, ``outputs``, ``ports``, ...). ``Plant.from_toml`` reads them from
+    """A plant FMU (or a system of FMUs: an .ssd, .ssp or OSP .xml in ``fmu``) and how its variables map onto
+    Berth's roles: the ``[vessel]`` keys of a scenario that describe the plant (``fmu``, ``inputs``, ``outputs``,
+    ``ports``, ...). ``Plant.from_toml`` reads them from
     a plant file (a ``[vessel]`` table, or the keys at top level; ``fmu`` relative to the file)."""
 
     fmu: str
@@ -133,7 +134,9 @@ class Plant:
         return self.name or Path(self.fmu).stem
 
     def vessel_overrides(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"fmu": str(Path(self.fmu).resolve())}
+        path = str(Path(self.fmu).resolve())
+        system = Path(path).suffix.lower() in (".ssd", ".ssp", ".xml")  # a system of FMUs (plant.system)
+        out: dict[str, Any] = {"system": path, "fmu": ""} if system else {"fmu": path, "system": ""}
         for key in ("inputs", "outputs", "ports"):
             value = getattr(self, key)
             if value is not None:

@@ -232,6 +232,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             paths.update(build_native_fmus(args.dest, force=args.force))
         except NativeBuildError as exc:  # no C compiler: runs fall back to the pythonfmu FMUs
             print(f"native FMUs not built ({exc}); runs use the pythonfmu FMUs", file=sys.stderr)
+    from .systems import build_systems
+
+    systems = {}
+    if set(DEFAULT_NAMES) <= set(args.names):  # the shipped systems (fmus/systems) use the default FMUs
+        try:
+            systems = build_systems(args.dest)
+        except FileNotFoundError as exc:
+            print(f"shipped systems not assembled: {exc}", file=sys.stderr)
+            return 1
+    if args.verbose:
+        for name, path in systems.items():
+            print(f"{path}: assembled")
     status = 0
     if args.validate:
         for name, path in paths.items():

@@ -65,12 +65,16 @@ class ENTITY:
     tracking_error = "controller/tracking_error"  # /x, /y, /psi
     solve = "planner/solve"    # /time_s, /iterations
     events = "events"
+    plant = "plant"            # /<component>/<variable>: every output (and command input) of a system's components
 
 
-def default_blueprint():
-    """The layout a recording opens with: the harbor map beside the time series of the run."""
+def default_blueprint(components: tuple[str, ...] = ()):
+    """The layout a recording opens with: the harbor map beside the time series of the run; with a system of
+    FMUs as the plant, a "Plant" tab with one panel per component (``components``)."""
     import rerun.blueprint as rrb
 
+    plant_tab = ([rrb.Vertical(*[rrb.TimeSeriesView(origin=f"/{ENTITY.plant}/{c}", name=c) for c in components],
+                               name="Plant")] if components else [])
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial2DView(origin="/world", name="Harbor (x north, y east)"),
@@ -93,6 +97,7 @@ def default_blueprint():
                     rrb.TextLogView(origin=f"/{ENTITY.events}", name="events"),
                     name="Planner & events",
                 ),
+                *plant_tab,
             ),
             column_shares=[3, 2],
         ),

@@ -55,6 +55,10 @@ __all__ = [
     "MAX_OBSTACLES",
     "MAX_OBSTACLE_VERTICES",
     "MAX_PATH_POINTS",
+    "MAX_EVENTS",
+    "EventConfig",
+    "MasterConfig",
+    "is_shipped_system",
     "scenario_to_dict",
     "with_overrides",
 ]
@@ -73,6 +77,15 @@ OBSTACLE_KINDS = ("known", "hidden", "moving")
 PACES = ("lockstep", "realtime")
 PLANT_PLACES = ("auto", "in_process", "process")
 
+EVENT_ACTIONS = ("set", "bias", "reset")
+MASTER_ALGORITHMS = ("jacobi", "gauss-seidel")
+
+
+def is_shipped_system(name: str) -> bool:
+    """``vessel.system`` names one of Berth's shipped systems (a bare name) rather than a file."""
+    return bool(name) and "/" not in name and "\\" not in name and "." not in name
+
+
 Point = tuple[float, float]
 Pose = tuple[float, float, float]
 
@@ -85,6 +98,8 @@ MAX_OBSTACLES = 200
 """Entries of ``[[obstacles]]`` (shipped: at most 4)."""
 MAX_OBSTACLE_VERTICES = 64
 """Vertices of one obstacle's (convex) polygon (shipped: 4)."""
+MAX_EVENTS = 1_000
+"""Entries of ``[[events]]``."""
 MAX_PATH_POINTS = 1_000
 """Points of one moving obstacle's ``path`` (shipped: at most 14)."""
 
@@ -101,11 +116,29 @@ class PortConfig:
 
 
 @dataclass(frozen=True)
+class MasterConfig:
+    """``[vessel.master]``: how a system of FMUs (``vessel.system``) is stepped (``plant.system``)."""
+
+    algorithm: str = "jacobi"
+    """jacobi (every component from the outputs at t, as libcosim's fixed-step algorithm) | gauss-seidel (one
+    after the other in ``order``, each with the newest outputs of those before it)."""
+    order: tuple[str, ...] = ()
+    """Gauss-Seidel order: every component once (default: the system file's order)."""
+    step_multiples: dict[str, int] = field(default_factory=dict)
+    """Component -> m: it steps every m communication steps with step m·h (default: OSP's stepSize, else 1)."""
+
+
+@dataclass(frozen=True)
 class VesselConfig:
     model: str
     """Vessel model: parameters and hull from fmus/data/<model>.toml (milliampere | northern_clipper)."""
     fmu: str = ""
     """The plant FMU; empty = Berth's own FMU of the model (see ``fmi_version``), from `berth build-fmus`."""
+    system: str = ""
+    """A system of FMUs as the plant instead of one FMU: an SSP file (.ssd, or an .ssp archive) or an OSP
+    OspSystemStructure.xml; a bare name (no folder, no suffix) is one of Berth's shipped systems, built by
+    `berth build-fmus` into <fmu dir>/systems/<name>.ssp. Roles map to component.variable (``plant.system``)."""
+    master: MasterConfig = field(default_factory=MasterConfig)
     fmi_version: str = "2.0"
     """Which of Berth's own FMUs when ``fmu`` is empty: "2.0" (build/fmus/<Model>.fmu) or "3.0"
     (build/fmus/fmi3/<Model>.fmu). A given ``fmu`` may be FMI 1.0, 2.0 or 3.0 co-simulation."""
@@ -224,6 +257,22 @@ class EnvironmentConfig:
 
 
 @dataclass(frozen=True)
+class EventConfig:
+    """One ``[[events]]`` entry: at sim time ``t``, act on one plant variable (``plant.events``)."""
+
+    t: float
+    """Sim time (s); applied at the first communication step at or after it."""
+    target: str
+    """A role (``current_speed``), a variable of the plant FMU, or ``component.variable`` of a system."""
+    action: str = "set"
+    """set (replace the value) | bias (add ``value``) | reset (back to the driven or original value)."""
+    value: float = 0.0
+    """SI for a role target, else in the variable's unit; not used by reset."""
+    note: str = ""
+    """What it means (\"thruster 2 fails\"), for the record."""
+
+
+@dataclass(frozen=True)
 class SensorConfig:
     range_m: float = 20.0
     rate_hz: float = 1.0
@@ -261,6 +310,7 @@ class Scenario:
     dock: DockConfig
     description: str = ""
     obstacles: tuple[ObstacleConfig, ...] = ()
+    events: tuple[EventConfig, ...] = ()
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
@@ -298,7 +348,9 @@ class Scenario:
     @property
     def plant_in_process(self) -> bool:
         """The orchestrator steps the FMU itself (else the plant participant does)."""
-        return self.run.plant == "in_process" or (self.run.plant == "auto" and not self.vessel.fmu)
+        v = self.vessel
+        own = not v.fmu and (not v.system or is_shipped_system(v.system))
+        return self.run.plant == "in_process" or (self.run.plant == "auto" and own)
 
     @property
     def roles(self) -> tuple[str, ...]:
@@ -500,6 +552,32 @@ def _validate(sc: Scenario) -> Scenario:
         raise ScenarioError(f"{src}: control.observer_bandwidth must be positive (rad/s)")
     if sc.vessel.start_tolerance_m <= 0 or sc.vessel.start_tolerance_deg <= 0:
         raise ScenarioError(f"{src}: vessel.start_tolerance_m and start_tolerance_deg must be positive")
+    if sc.vessel.fmu and sc.vessel.system:
+        raise ScenarioError(f"{src}: vessel.fmu and vessel.system are both set; the plant is one FMU or one system: "
+                            "remove one")
+    if sc.vessel.system and not is_shipped_system(sc.vessel.system) and \
+            Path(sc.vessel.system).suffix.lower() not in (".ssd", ".ssp", ".xml"):
+        raise ScenarioError(f"{src}: vessel.system = {sc.vessel.system!r} is not a system structure file (.ssd, "
+                            ".ssp or an OSP .xml) nor the name of a shipped system; an .fmu goes in vessel.fmu")
+    m = sc.vessel.master
+    _choice(src, "vessel.master.algorithm", m.algorithm, MASTER_ALGORITHMS)
+    if len(set(m.order)) != len(m.order):
+        raise ScenarioError(f"{src}: vessel.master.order lists a component twice: {list(m.order)}")
+    for name, mult in m.step_multiples.items():
+        if mult < 1:
+            raise ScenarioError(f"{src}: vessel.master.step_multiples.{name} = {mult}: must be a whole number >= 1")
+    if (m.order or m.step_multiples or m.algorithm != "jacobi") and not sc.vessel.system:
+        raise ScenarioError(f"{src}: [vessel.master] is set but the plant is one FMU; it steps a system "
+                            "(vessel.system)")
+    for i, ev in enumerate(sc.events):
+        key = f"events[{i}]"
+        _choice(src, f"{key}.action", ev.action, EVENT_ACTIONS)
+        if not math.isfinite(ev.t) or ev.t < 0:
+            raise ScenarioError(f"{src}: {key}.t = {ev.t!r}: must be a time >= 0 (s)")
+        if not math.isfinite(ev.value):
+            raise ScenarioError(f"{src}: {key}.value = {ev.value!r} is not finite")
+        if not ev.target.strip():
+            raise ScenarioError(f"{src}: {key}.target is empty; name a role, a variable, or component.variable")
     for role, port in sc.vessel.ports.items():
         if not port.variable:
             raise ScenarioError(f"{src}: vessel.ports.{role}: the variable name is empty")
@@ -645,6 +723,8 @@ def _check_limits(src: str, data: dict[str, Any]) -> None:
     if isinstance(harbor, dict):
         _count_limit(src, "harbor.polygon", "vertices", harbor.get("polygon"), MAX_HARBOR_VERTICES,
                      "MAX_HARBOR_VERTICES", "simplify the outline (vertices closer than the hull's size add nothing)")
+    _count_limit(src, "events", "entries", data.get("events"), MAX_EVENTS, "MAX_EVENTS",
+                 "merge events of one step into one")
     obstacles = data.get("obstacles")
     _count_limit(src, "obstacles", "entries", obstacles, MAX_OBSTACLES, "MAX_OBSTACLES",
                  "merge neighbouring obstacles")

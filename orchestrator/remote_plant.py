@@ -42,6 +42,9 @@ class _RemoteInterface:
     def __init__(self, commands: tuple[str, ...], local: PlantInterface | None):
         self.commands = commands
         self.description: dict = local.describe() if local is not None else {}
+        self.ports = dict(local.ports) if local is not None else {}
+        """The resolved roles where the plant file is readable here (for the record), else empty."""
+        self.extra_outputs = dict(local.extra_outputs) if local is not None else {}
 
     @property
     def has_velocity(self) -> bool:

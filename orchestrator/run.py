@@ -53,8 +53,10 @@ from messages.world import obstacle_polygon_at
 
 from plant.errors import PlantConfigError, PlantError
 from plant.fmu import FmuPlant
-from plant.interface import command_roles
+from plant.interface import POSE_ROLES, VELOCITY_ROLES, command_roles
+from plant.events import EventSchedule
 from plant.setup import check_interface, open_plant, plant_path
+from plant.system import SystemPlant, is_system_file
 
 from . import SUPERVISED_ENV
 from .errors import CoSimError, PlantCrashedStarting, ParticipantLost, ParticipantStalled, PlantLost
@@ -191,7 +193,10 @@ class _Series:
         self.nu: list[tuple] = []
         self.u: list[list[float]] = []
         """Command applied from each sample to the next."""
+        self.plant: list[list[float]] = []
+        """Per sample: the values of ``_Run.plant_channels`` (a system's component outputs)."""
         self.sent = 0
+        self.sent_u = 0
 
     def add(self, t, eta, nu):
         self.t.append(t)
@@ -456,6 +461,13 @@ class _Run:
         """The private folder the in-process FMU is unpacked into."""
         self.failed_role: str | None = None
         """The participant that was lost or stalled: the end of the run does not wait for it."""
+        self.schedule = EventSchedule(sc.events, self.h)
+        """The scenario's events by step (``plant.events``)."""
+        self.plant_channels: list[tuple[str, str, int]] | None = None
+        """What is recorded under plant/<component>/<variable>: (entity, source, index) with source eta | nu |
+        feedback | extra (set from the first sample)."""
+        self.command_entities: list[str] = []
+        """plant/<component>/<input> of each command role, for a system (the command as the component gets it)."""
 
     # -- events -----------------------------------------------------------------------------------
     def event(self, kind: str, message: str = "", source: str = "orchestrator", publish: bool = True, **data):
@@ -496,6 +508,8 @@ class _Run:
             itf = check_interface(sc, path) if path.is_file() else None
             self.plant = RemotePlant(sc, path, itf)
             _log.info("plant %s: in its own process (berth plant)", path)
+        if isinstance(self.plant, SystemPlant):
+            _log.info("system %s: %s", path, json.dumps(self.plant.describe()))
         if sc.vessel.outputs == "eta" and (itf is None or not itf.has_velocity):
             self.nu_source = "finite_difference"
         if sc.plant_in_process and os.environ.get(SUPERVISED_ENV) == "1":
@@ -536,7 +550,7 @@ class _Run:
 
     def log_static(self) -> None:
         rec, sc = self.recorder, self.sc
-        rec.rec.send_blueprint(default_blueprint())
+        rec.rec.send_blueprint(default_blueprint(self.components()))
         rec.log(ENTITY.harbor, rr.LineStrips2D([_closed(sc.harbor.polygon)], colors=[[40, 120, 200]]), static=True)
         colors = {"known": [200, 60, 40], "hidden": [150, 60, 150]}
         for i, ob in enumerate(sc.obstacles):
@@ -546,11 +560,67 @@ class _Run:
         dock = hull_vertices(np.array([sc.dock.pose]), self.params.hull)[0]
         rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[[60, 180, 60]]), static=True)
 
+    def components(self) -> tuple[str, ...]:
+        """The components of a system plant (from its interface: component.variable names), else ()."""
+        if self.plant is None or self.plant.interface is None or not is_system_file(self.plant.path):
+            return ()
+        names = [p.variable.split(".", 1)[0] for p in self.plant.interface.ports.values()]
+        names += [n.split(".", 1)[0] for n in self.plant.interface.extra_outputs]
+        return tuple(dict.fromkeys(names))
+
+    def _plant_channels(self, out) -> list[tuple[str, str, int]]:
+        """A system's component outputs to record: the roles' outputs (SI) under their component variable and
+        every extra output; nothing for a single FMU but its extras."""
+        itf = self.plant.interface
+        system = bool(self.components())
+        chans: list[tuple[str, str, int]] = []
+        if system:
+            for j, role in enumerate(POSE_ROLES):
+                chans.append((f"{ENTITY.plant}/{itf.ports[role].variable.replace('.', '/')}", "eta", j))
+            if out.nu is not None and all(r in itf.ports for r in VELOCITY_ROLES):
+                for j, role in enumerate(VELOCITY_ROLES):
+                    chans.append((f"{ENTITY.plant}/{itf.ports[role].variable.replace('.', '/')}", "nu", j))
+            for role in out.feedback:
+                chans.append((f"{ENTITY.plant}/{itf.ports[role].variable.replace('.', '/')}", f"feedback:{role}", 0))
+            self.command_entities = [f"{ENTITY.plant}/{itf.ports[r].variable.replace('.', '/')}"
+                                     for r in itf.commands]
+        for name in out.extras:
+            chans.append((f"{ENTITY.plant}/{name.replace('.', '/')}", f"extra:{name}", 0))
+        return chans
+
+    def _plant_row(self, out) -> list[float]:
+        row = []
+        for _, src, j in self.plant_channels:
+            if src == "eta":
+                row.append(out.eta[j])
+            elif src == "nu":
+                row.append(out.nu[j])
+            elif src.startswith("feedback:"):
+                row.append(out.feedback.get(src[9:], math.nan))
+            else:
+                row.append(out.extras.get(src[6:], math.nan))
+        return row
+
+    def apply_events(self) -> None:
+        """The scenario's events due at this step, applied before the plant steps from it and recorded."""
+        for ev in self.schedule.due(self.k):
+            if isinstance(self.plant, RemotePlant):
+                done = f"{ev.target} {ev.action} {ev.value:g} (by the plant participant)"
+            else:
+                done = self.plant.apply_event(ev.target, ev.action, ev.value)
+            what = f"{ev.note}: " if ev.note else ""
+            self.event("scenario_event", f"{what}{done}", target=ev.target, action=ev.action, value=ev.value,
+                       requested_t=ev.t, **({"note": ev.note} if ev.note else {}))
+
     # -- per step ---------------------------------------------------------------------------------
     def read_state(self) -> tuple[VesselState, tuple[float, float, float]]:
         """State k as the participants get it, and the plant's true velocity for the record and the referee
         (for a pose-only plant that does not expose one: backward differences of its pose)."""
         out = self.plant.outputs()
+        if self.plant_channels is None:
+            self.plant_channels = self._plant_channels(out)
+        if self.plant_channels:
+            self.series.plant.append(self._plant_row(out))
         extras = {**out.extras, **out.feedback} if out.feedback else out.extras
         measured = out.nu if self.sc.vessel.outputs == "eta_nu" else None
         truth = out.nu
@@ -591,6 +661,17 @@ class _Run:
             err = np.array([e for _, e in est]) - nu[[k - lo for k, _ in est]]
             for j, name in enumerate(("u", "v", "r")):
                 self.recorder.send_columns(f"{ENTITY.nu_error}/{name}", [te], rr.Scalars.columns(scalars=err[:, j]))
+        if self.plant_channels and len(s.plant) >= hi:
+            values = np.asarray(s.plant[lo:hi], dtype=float)
+            for j, (entity, _, _) in enumerate(self.plant_channels):
+                self.recorder.send_columns(entity, tc, rr.Scalars.columns(scalars=values[:, j]))
+        hu = min(hi, len(s.u))
+        if self.command_entities and hu > s.sent_u:  # u[k] is known once step k is taken: its own counter
+            u = np.asarray(s.u[s.sent_u:hu], dtype=float)
+            tu = [self.recorder.time_column(np.asarray(s.t[s.sent_u:hu]))]
+            for j, entity in enumerate(self.command_entities):
+                self.recorder.send_columns(entity, tu, rr.Scalars.columns(scalars=u[:, j]))
+            s.sent_u = hu
         for i, ob in enumerate(self.sc.obstacles):
             if ob.kind == "moving":  # ground truth, at every step
                 strips = [_closed(obstacle_polygon_at(ob, ti)) for ti in t]
@@ -770,6 +851,8 @@ class _Run:
                     raise ParticipantStalled("controller", f"no command for {sc.run.step_timeout_s:.0f} s (realtime)")
             self.series.u.append(u)
             self.journal.row(self.series, self.k)
+            if self.schedule:
+                self.apply_events()
             t1 = time.perf_counter()
             if self.guard is not None:
                 self.guard.enter(self.k)
@@ -881,8 +964,10 @@ class _Run:
             "run_id": self.run_id,
             "vessel": sc.vessel.model,
             "fmu": str(self.plant.path) if self.plant else None,
-            "plant": {"path": str(self.plant.path), **self.plant.interface.describe(),
-                      "velocity_source": self.nu_source} if self.plant else None,
+            "plant": {"path": str(self.plant.path), **(self.plant.interface.describe() if self.plant.interface else {}),
+                      "velocity_source": self.nu_source,
+                      **({"system": self.plant.describe()} if isinstance(self.plant, SystemPlant) else {})}
+            if self.plant else None,
             "observer": self.observer_block(),
             "method": None if sc.planner.method == "none" else sc.planner.method,
             "control": sc.control.mode,
@@ -977,8 +1062,9 @@ def prepare(opts: RunOptions) -> tuple[Scenario, str, Path]:
         overrides.setdefault("run", {})["pace"] = opts.pace
     if opts.plant:
         overrides.setdefault("run", {})["plant"] = opts.plant
-    if opts.fmu:  # in the scenario, so a plant participant opens the same FMU
-        overrides["vessel"] = {"fmu": str(Path(opts.fmu).resolve())}
+    if opts.fmu:  # in the scenario, so a plant participant opens the same FMU (or system of FMUs)
+        path = str(Path(opts.fmu).resolve())
+        overrides["vessel"] = {"system": path, "fmu": ""} if is_system_file(path) else {"fmu": path, "system": ""}
     if overrides:
         sc = with_overrides(sc, **overrides)
     run_id = validate_run_id(opts.run_id or f"{sc.name[:40]}-{uuid.uuid4().hex[:8]}")

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import difflib
 import ctypes
 import logging
 import math
@@ -40,9 +41,10 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 
 from .errors import PlantConfigError, PlantError
+from .events import EventTargets, Target, classify
 from .interface import POSE_ROLES, VELOCITY_ROLES, PlantInterface, resolve_interface
 
-__all__ = ["FmuPlant", "PlantOutputs", "read_fmu"]
+__all__ = ["FmuInstance", "FmuPlant", "PlantOutputs", "read_fmu"]
 
 _log = logging.getLogger("berth.plant")
 _fmu_log = logging.getLogger("berth.plant.fmu")
@@ -351,6 +353,157 @@ def _load_reason(exc: Exception, lib: Path) -> str:
     return text.replace(f"{lib}: ", "").replace(str(lib), lib.name) or type(exc).__name__
 
 
+class FmuInstance:
+    """One instance of one co-simulation FMU: loading, the FMI calls (each checked by ``_call``), closing.
+
+    ``FmuPlant`` (the plant of a run: one FMU) and ``plant.system.SystemPlant`` (a system of FMUs: one instance
+    per component) are both built on it; it knows value references, not roles or units.
+
+    Args:
+        path: the ``.fmu`` file.
+        md: its model description (read from ``path`` if None).
+        instance_name: the FMI instance name.
+        label: how messages name it (default ``FMU 'Model' (file.fmu)``).
+    """
+
+    def __init__(self, path: str | Path, md=None, *, instance_name: str = "plant", label: str | None = None):
+        self.path = Path(path)
+        self.md = md if md is not None else read_fmu(self.path)
+        self.name = self.md.modelName
+        self.instance_name = instance_name
+        self.label = label or f"FMU {self.name!r} ({self.path.name})"
+        self._unzip: Path | None = None
+        self._own_unzip = False
+        self._log = _Logger(self.name)
+        self._backend: _Backend | None = None
+        self._instantiated = False
+        self.t = 0.0
+
+    # -- the one checked call ---------------------------------------------------------------------
+    def _call(self, fn_name: str, *args):
+        try:
+            return getattr(self._backend, fn_name)(*args)
+        except PlantError as exc:
+            raise PlantError(f"{self.label}: {exc}{self._log.tail()}") from None
+        except FMICallException as exc:
+            raise PlantError(f"{self.label}: {fn_name} failed at t = {self.t:.3f} s: "
+                             f"{exc}{self._log.tail()}") from None
+        except (OSError, ValueError, TypeError, AttributeError) as exc:
+            raise PlantError(f"{self.label}: {fn_name} failed at t = {self.t:.3f} s: "
+                             f"{type(exc).__name__}: {exc}{self._log.tail()}") from None
+
+    def _where(self) -> str:
+        return f"{self.label[:-len(self.path.name) - 3]} ({self.path})" if self.label.endswith(f"({self.path.name})") \
+            else f"{self.label} ({self.path})"
+
+    def _load(self) -> None:
+        """Load the FMU's shared library; PlantConfigError naming the FMU file, the library and why not."""
+        where = self._where()
+        lib = self._backend.library()
+        shown = lib.relative_to(self._unzip) if lib.is_relative_to(self._unzip) else lib
+        problem = library_problem(lib, self._unzip)
+        if problem is not None:
+            raise PlantConfigError(f"{where}: cannot load its shared library {shown}: {problem}")
+        cwd = os.getcwd()
+        try:
+            self._backend.load()
+        except Exception as exc:
+            raise PlantConfigError(f"{where}: cannot load its shared library {shown}: "
+                                   f"{_load_reason(exc, lib)}{self._log.tail()}") from None
+        finally:  # fmpy changes into the library's folder to load it, and stays there when that fails
+            with contextlib.suppress(OSError):
+                os.chdir(cwd)
+
+    def _instantiate_failure(self, exc: Exception) -> str:
+        """The message of a failed instantiation, with the FMU's own log messages: if it logged none, it is
+        asked once more with debug logging on (most FMUs only then say why; the attempt's instance, if any, is
+        freed)."""
+        fn = self._backend.INSTANTIATE
+        why = "" if str(exc).startswith("Failed to instantiate") else f" ({type(exc).__name__}: {exc})"
+        retried = ""
+        if not self._log.recent:
+            try:
+                self._backend.instantiate(logging_on=True)
+                if getattr(self._backend.fmu, "component", None):
+                    retried = "; a second attempt with debug logging on did create one"
+                    with contextlib.suppress(Exception):
+                        self._backend.fmu.freeInstance()
+            except Exception:
+                pass
+        tail = self._log.tail() or "; the FMU logged nothing, with debug logging on too"
+        return f"{self._where()}: cannot instantiate it: {fn} returned no instance{why}{retried}{tail}"
+
+    @property
+    def fmu(self):
+        """The fmpy instance (None before ``open`` and after ``close``)."""
+        return getattr(self._backend, "fmu", None) if self._instantiated else None
+
+    def open(self, unzip_dir: str | Path | None = None) -> None:
+        """Extract (into ``unzip_dir``, default a private temporary folder removed by ``close``), load and
+        instantiate; PlantConfigError naming the FMU and what failed."""
+        if unzip_dir is not None:
+            self._unzip = Path(unzip_dir).resolve()  # fmpy needs an absolute path (file URI)
+        else:
+            self._unzip = Path(tempfile.mkdtemp(prefix="berth-fmu-"))
+            self._own_unzip = True
+        try:
+            extract(str(self.path), unzipdir=str(self._unzip))
+        except Exception as exc:
+            raise PlantConfigError(f"{self.path}: cannot unpack the FMU: {exc}") from None
+        self._backend = _BACKENDS[self.md.fmiVersion](self.md, self._unzip, self.instance_name, self._log)
+        self._load()
+        try:
+            self._backend.instantiate()
+        except Exception as exc:
+            raise PlantConfigError(self._instantiate_failure(exc)) from None
+        self._instantiated = True
+
+    def start(self, start_time: float, items: list[tuple[int, float]]) -> None:
+        """Set the start values ``items`` (value reference, value) and initialise at ``start_time``."""
+        self.t = start_time
+        try:
+            self._call("start", start_time, items)
+        except PlantError as exc:
+            raise PlantConfigError(f"{exc} (while initializing)") from None
+
+    def bind(self, in_vrs: list[int], out_vrs: list[int]) -> None:
+        """The per-step inputs and outputs (``set_bound``, ``get_bound``)."""
+        self._backend.bind(in_vrs, out_vrs)
+
+    def set_bound(self, values) -> None:
+        self._call("set_bound", values)
+
+    def get_bound(self) -> list[float]:
+        return self._call("get_bound")
+
+    def set(self, vrs: list[int], values: list[float]) -> None:
+        self._call("set", vrs, values)
+
+    def get(self, vrs: list[int]) -> list[float]:
+        return self._call("get", vrs)
+
+    def step(self, t: float, h: float) -> None:
+        self.t = t
+        self._call("step", t, h)
+        self.t = t + h
+
+    def tail(self) -> str:
+        """The FMU's last log messages, for an error message."""
+        return self._log.tail()
+
+    def close(self) -> None:
+        if self._backend is not None and self._instantiated:  # freeing an instance that never was crashes
+            try:
+                self._backend.finish()
+            except Exception:
+                pass
+        self._backend = None
+        self._instantiated = False
+        if self._own_unzip and self._unzip is not None:
+            shutil.rmtree(self._unzip, ignore_errors=True)
+            self._unzip = None
+
+
 class FmuPlant:
     """One FMU instance as the plant of a run.
 
@@ -385,119 +538,82 @@ class FmuPlant:
         self._all_vrs = [q.value_reference for q in self._out] + list(itf.extra_outputs.values())
         self._out_conv = [q.conversion for q in self._out]
         self._out_identity = all(c.identity for c in self._out_conv)
-        self._unzip = Path(unzip_dir).resolve() if unzip_dir else None  # fmpy needs an absolute path (file URI)
-        self._own_unzip = False
-        self._log = _Logger(self.name)
-        self._backend: _Backend | None = None
-        self._instantiated = False
-        self.t = 0.0
+        self._unzip = unzip_dir
+        self._inst = FmuInstance(self.path, self.md, instance_name=instance_name)
+        self._targets = EventTargets(self._event_target)
         for w in itf.warnings:
             _log.warning("%s", w)
 
-    # -- the one checked call ---------------------------------------------------------------------
-    def _call(self, fn_name: str, *args):
-        try:
-            return getattr(self._backend, fn_name)(*args)
-        except PlantError as exc:
-            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {exc}{self._log.tail()}") from None
-        except FMICallException as exc:
-            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} failed at t = {self.t:.3f} s: "
-                             f"{exc}{self._log.tail()}") from None
-        except (OSError, ValueError, TypeError, AttributeError) as exc:
-            raise PlantError(f"FMU {self.name!r} ({self.path.name}): {fn_name} failed at t = {self.t:.3f} s: "
-                             f"{type(exc).__name__}: {exc}{self._log.tail()}") from None
-
-    def _load(self) -> None:
-        """Load the FMU's shared library; PlantConfigError naming the FMU file, the library and why not."""
-        where = f"FMU {self.name!r} ({self.path})"
-        lib = self._backend.library()
-        shown = lib.relative_to(self._unzip) if lib.is_relative_to(self._unzip) else lib
-        problem = library_problem(lib, self._unzip)
-        if problem is not None:
-            raise PlantConfigError(f"{where}: cannot load its shared library {shown}: {problem}")
-        cwd = os.getcwd()
-        try:
-            self._backend.load()
-        except Exception as exc:
-            raise PlantConfigError(f"{where}: cannot load its shared library {shown}: "
-                                   f"{_load_reason(exc, lib)}{self._log.tail()}") from None
-        finally:  # fmpy changes into the library's folder to load it, and stays there when that fails
-            with contextlib.suppress(OSError):
-                os.chdir(cwd)
-
-    def _instantiate_failure(self, exc: Exception) -> str:
-        """The message of a failed instantiation, with the FMU's own log messages: if it logged none, it is
-        asked once more with debug logging on (most FMUs only then say why; the attempt's instance, if any, is
-        freed)."""
-        fn = self._backend.INSTANTIATE
-        why = "" if str(exc).startswith("Failed to instantiate") else f" ({type(exc).__name__}: {exc})"
-        retried = ""
-        if not self._log.recent:
-            try:
-                self._backend.instantiate(logging_on=True)
-                if getattr(self._backend.fmu, "component", None):
-                    retried = "; a second attempt with debug logging on did create one"
-                    with contextlib.suppress(Exception):
-                        self._backend.fmu.freeInstance()
-            except Exception:
-                pass
-        tail = self._log.tail() or "; the FMU logged nothing, with debug logging on too"
-        return f"FMU {self.name!r} ({self.path}): cannot instantiate it: {fn} returned no instance{why}{retried}{tail}"
+    @property
+    def t(self) -> float:
+        return self._inst.t
 
     @property
     def fmu(self):
         """The fmpy instance (None before ``setup`` and after ``close``)."""
-        return getattr(self._backend, "fmu", None) if self._instantiated else None
+        return self._inst.fmu
 
     def setup(self, parameters: Mapping[str, float], start_time: float = 0.0) -> None:
         """Extract, instantiate and initialise the FMU with ``parameters`` (by role, SI); roles the plant
         does not have are skipped (the caller checks what it needs through ``interface``)."""
-        if self._unzip is None:
-            self._unzip = Path(tempfile.mkdtemp(prefix="berth-fmu-"))
-            self._own_unzip = True
-        try:
-            extract(str(self.path), unzipdir=str(self._unzip))
-        except Exception as exc:
-            raise PlantConfigError(f"{self.path}: cannot unpack the FMU: {exc}") from None
-        self._backend = _BACKENDS[self.md.fmiVersion](self.md, self._unzip, "plant", self._log)
-        self.t = start_time
-        self._load()
-        try:
-            self._backend.instantiate()
-        except Exception as exc:
-            raise PlantConfigError(self._instantiate_failure(exc)) from None
-        self._instantiated = True
-        self._backend.bind(self._in_vrs, self._all_vrs)
+        self._inst.open(self._unzip)
+        self._inst.bind(self._in_vrs, self._all_vrs)
         items = []
         for role, value in parameters.items():
             port = self.interface.ports.get(role)
             if port is not None:
                 items.append((port.value_reference, port.conversion.from_si(float(value))))
-        try:
-            self._call("start", start_time, items)
-        except PlantError as exc:
-            raise PlantConfigError(f"{exc} (while initializing)") from None
+        self._inst.start(start_time, items)
+
+    def _event_target(self, target: str) -> Target:
+        """A role or a variable of this FMU as a scenario event's target (``plant.events``)."""
+        where = f"FMU {self.path.name} (model {self.name!r})"
+        variables = {v.name: v for v in self.md.modelVariables}
+        port = self.interface.ports.get(target)
+        if port is not None:
+            var, conv = variables[port.variable], port.conversion
+        elif target in variables:
+            var, conv = variables[target], None
+        else:
+            names = [v.name for v in self.md.modelVariables if v.causality in ("input", "parameter")]
+            close = difflib.get_close_matches(target, names + list(self.interface.ports), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise PlantConfigError(f"events: target {target!r}: {where} has no role or variable of that name{hint}; "
+                                   f"its inputs and parameters: {', '.join(names)}")
+        classify(var, where, target)
+        label = target if port is None else f"{target} ({var.name})"
+        command_vars = [q.variable for q in self._in]
+        if var.name in command_vars:
+            return Target(label, "driven", slot=command_vars.index(var.name), conversion=conv)
+        return Target(label, "free", instance=self._inst, value_reference=var.valueReference, conversion=conv)
+
+    def check_event_target(self, target: str, action: str) -> None:
+        """PlantConfigError if scenario events cannot act on ``target`` (a role or a variable name)."""
+        self._targets.resolve(target, action)
+
+    def apply_event(self, target: str, action: str, value: float) -> str:
+        """Apply one scenario event now (before the next step); returns what was done, for the record."""
+        return self._targets.apply(self._inst, target, action, value)
 
     def set_inputs(self, values: Sequence[float]) -> None:
         """Set the command inputs (SI), in ``interface.commands`` order."""
-        if self._in_conv is None:
-            self._call("set_bound", values)
-        else:
-            self._call("set_bound", [c.from_si(float(v)) for c, v in zip(self._in_conv, values)])
+        if self._in_conv is not None:
+            values = [c.from_si(float(v)) for c, v in zip(self._in_conv, values)]
+        if self._targets.overrides:
+            values = self._targets.override(values)
+        self._inst.set_bound(values)
 
     def do_step(self, t: float, h: float) -> None:
-        self.t = t
-        self._call("step", t, h)
-        self.t = t + h
+        self._inst.step(t, h)
 
     def outputs(self) -> PlantOutputs:
         """The outputs at the present time, in SI; a non-finite value is a PlantError."""
-        vals = self._call("get_bound")
+        vals = self._inst.get_bound()
         n = len(self._out)
         if not all(map(math.isfinite, vals)):
             i = next(i for i, v in enumerate(vals) if not math.isfinite(v))
             role = self._out_roles[i] if i < n else self._extra_names[i - n]
-            raise PlantError(f"FMU {self.name!r}: output {role!r} is {vals[i]} at t = {self.t:.3f} s{self._log.tail()}")
+            raise PlantError(f"FMU {self.name!r}: output {role!r} is {vals[i]} at t = {self.t:.3f} s{self._inst.tail()}")
         si = vals[:n] if self._out_identity else [c.to_si(v) for c, v in zip(self._out_conv, vals[:n])]
         eta = (si[0], si[1], si[2])
         k = 3
@@ -509,13 +625,4 @@ class FmuPlant:
         return PlantOutputs(eta, nu, feedback, dict(zip(self._extra_names, vals[n:])))
 
     def close(self) -> None:
-        if self._backend is not None and self._instantiated:  # freeing an instance that never was crashes
-            try:
-                self._backend.finish()
-            except Exception:
-                pass
-        self._backend = None
-        self._instantiated = False
-        if self._own_unzip and self._unzip is not None:
-            shutil.rmtree(self._unzip, ignore_errors=True)
-            self._unzip = None
+        self._inst.close()

@@ -52,6 +52,9 @@ INPUT_PROFILES = ("thrusters", "tau_body", "tau_ned")
 OUTPUT_PROFILES = ("eta_nu", "eta")
 TAU_ROLES = {"tau_body": ("X", "Y", "N"), "tau_ned": ("F_north", "F_east", "N")}
 """Input roles of the generalized-force profiles, in order."""
+EXTERNAL_FORCE_ROLES = ("X_ext", "Y_ext", "N_ext")
+"""Optional inputs of an external generalized force (body frame): left at their start value by Berth, driven by
+an environment component in a system, or set by scenario events."""
 POSE_ROLES = ("x", "y", "psi")
 VELOCITY_ROLES = ("u", "v", "r")
 _INITIAL = {"x": "x0", "y": "y0", "psi": "psi0", "u": "u0", "v": "v0", "r": "r0"}
@@ -62,13 +65,15 @@ _DESCRIPTIONS = {
     "u": "surge velocity (m/s)", "v": "sway velocity (m/s)", "r": "yaw rate (rad/s)",
     "X": "body surge force (N)", "Y": "body sway force (N)", "N": "yaw moment (N m)",
     "F_north": "north force (N)", "F_east": "east force (N)",
+    "X_ext": "external surge force, body frame (N; wind, waves)", "Y_ext": "external sway force, body frame (N)",
+    "N_ext": "external yaw moment (N m)",
     "current_speed": "ocean current speed (m/s)",
     "current_direction": "direction the current flows towards (rad from north)",
     "h_int": "the plant's internal integration step (s)",
 }
 _DIMENSION = {"x": "length", "y": "length", "psi": "angle", "u": "velocity", "v": "velocity",
               "r": "angular_velocity", "X": "force", "Y": "force", "F_north": "force", "F_east": "force",
-              "N": "moment", "current_speed": "velocity", "current_direction": "angle", "h_int": "time"}
+              "N": "moment", "X_ext": "force", "Y_ext": "force", "N_ext": "moment", "current_speed": "velocity", "current_direction": "angle", "h_int": "time"}
 
 
 @dataclass(frozen=True)
@@ -84,6 +89,11 @@ class Role:
     group: str
     """command | pose | velocity | feedback | initial | environment | solver"""
     description: str = ""
+    also: tuple[str, ...] = ()
+    """Further causalities the variable may have (the current: a parameter, or an input that may change)."""
+
+    def accepts(self, causality: str) -> bool:
+        return causality == self.causality or causality in self.also
 
 
 def command_roles(vessel_commands: Sequence[str], inputs: str) -> tuple[str, ...]:
@@ -124,7 +134,10 @@ def roles_for(vessel_commands: Sequence[str], inputs: str, outputs: str) -> dict
                 roles[f"{name}_0"] = Role(f"{name}_0", "parameter", "angle", False, "initial",
                                           f"initial angle of azimuth {name[5:]} (rad)")
     for name in ("current_speed", "current_direction"):
-        roles[name] = Role(name, "parameter", _DIMENSION[name], False, "environment", _DESCRIPTIONS[name])
+        roles[name] = Role(name, "parameter", _DIMENSION[name], False, "environment", _DESCRIPTIONS[name],
+                           also=("input",))
+    for name in EXTERNAL_FORCE_ROLES:
+        roles[name] = Role(name, "input", _DIMENSION[name], False, "environment", _DESCRIPTIONS[name])
     roles["h_int"] = Role("h_int", "parameter", "time", False, "solver", _DESCRIPTIONS["h_int"])
     return roles
 
@@ -226,13 +239,16 @@ def resolve_interface(md, *, vessel_commands: Sequence[str], inputs: str = "thru
     def candidates(causality: str) -> list[str]:
         return [v.name for v in md.modelVariables if v.causality == causality and v.type in _REAL_TYPES]
 
+    def candidates_of(role: Role) -> list[str]:
+        return [n for c in (role.causality, *role.also) for n in candidates(c)]
+
     for name, role in roles.items():
         mapped = name in ports
         var_name, factor, offset = _port_fields(ports[name]) if mapped else (name, None, None)
         var = variables.get(var_name)
         if var is None:
             if mapped or role.required:
-                names = candidates(role.causality)
+                names = candidates_of(role)
                 close = difflib.get_close_matches(var_name, names, n=1) if names else []
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
                 what = f"{key}.{name} = {var_name!r}: {where} has no variable {var_name!r}" if mapped else \
@@ -241,7 +257,7 @@ def resolve_interface(md, *, vessel_commands: Sequence[str], inputs: str = "thru
                     f"{what}{hint}; its {role.causality}s: {', '.join(names) or 'none'}. Map it in the scenario: "
                     f"[{key}] {name} = \"<variable name>\"")
             continue
-        if var.causality != role.causality or var.type not in _REAL_TYPES:
+        if not role.accepts(var.causality) or var.type not in _REAL_TYPES:
             if not mapped and not role.required:
                 continue  # a same-named variable of another kind is not this role
             raise PlantConfigError(
@@ -263,7 +279,7 @@ def resolve_interface(md, *, vessel_commands: Sequence[str], inputs: str = "thru
     for name, role in roles.items():
         if name in resolved or role.group == "velocity" and outputs == "eta_nu":
             continue
-        pool = [n for n in candidates(role.causality) if n not in taken]
+        pool = [n for n in candidates_of(role) if n not in taken]
         key_n = _norm(name)
         looks = [n for n in pool if len(key_n) > 3 and (key_n in _norm(n) or _norm(n).endswith(key_n))]
         looks += difflib.get_close_matches(name, [n for n in pool if n not in looks], n=1, cutoff=0.8)

@@ -25,6 +25,7 @@ from messages.participant import Participant
 from messages.types import PlantSample, PlantStep
 
 from .errors import PlantError
+from .events import EventSchedule
 from .setup import open_plant, plant_path
 
 __all__ = ["run_participant"]
@@ -43,7 +44,7 @@ def run_participant(p: Participant, fmu: str | None = None) -> int:
     plant, error = None, ""
     try:
         plant = open_plant(sc, path, unzip)
-        _log.info("plant %s open: FMI %s, model %s", path, plant.md.fmiVersion, plant.name)
+        _log.info("plant %s open: %s, model %s", path, plant.md.fmiVersion, plant.name)
     except (PlantError, OSError) as exc:
         error = str(exc)
         _log.error("%s", exc)
@@ -51,6 +52,7 @@ def run_participant(p: Participant, fmu: str | None = None) -> int:
         _log.exception("opening the plant FMU %s failed", path)
         error = f"{sc.source or '<scenario>'}: FMU {path}: cannot open it: {type(exc).__name__}: {exc}"
     last: PlantSample | None = None
+    schedule = EventSchedule(sc.events, sc.run.step_s)  # the orchestrator records them at the same steps
     try:
         for req in p.incoming(requests):
             want = req.step + 1 if req.advance else req.step
@@ -64,6 +66,8 @@ def run_participant(p: Participant, fmu: str | None = None) -> int:
             else:
                 try:
                     if req.advance:
+                        for ev in schedule.due(req.step):
+                            _log.info("step %d: event %s", req.step, plant.apply_event(ev.target, ev.action, ev.value))
                         plant.set_inputs([req.inputs[r] for r in plant.interface.commands])
                         plant.do_step(req.t, req.h)
                     out = plant.outputs()

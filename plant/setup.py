@@ -14,11 +14,12 @@ from pathlib import Path
 from fmus.params import load_vessel
 
 from .errors import PlantConfigError
-from .fmu import FmuPlant, PlantOutputs, read_fmu
-from .interface import PlantInterface, resolve_interface
+from .fmu import FmuPlant, PlantOutputs
+from .interface import PlantInterface
+from .system import MasterOptions, SystemPlant, is_system_file
 
-__all__ = ["FMU_NAMES", "FMU_FOLDERS", "START_SPEED_TOLERANCE", "default_fmu_path", "plant_path", "check_interface",
-           "open_plant", "check_start"]
+__all__ = ["FMU_NAMES", "FMU_FOLDERS", "START_SPEED_TOLERANCE", "default_fmu_path", "shipped_system_path",
+           "plant_path", "make_plant", "check_interface", "open_plant", "check_start"]
 
 FMU_NAMES = {"milliampere": "MilliAmpere", "northern_clipper": "NorthernClipper"}
 FMU_FOLDERS = {("python", "2.0"): "", ("python", "3.0"): "fmi3", ("native", "2.0"): "native",
@@ -38,10 +39,51 @@ def default_fmu_path(model: str, fmi_version: str = "2.0", implementation: str =
     return base / FMU_FOLDERS[implementation, fmi_version] / name
 
 
+def shipped_system_path(name: str) -> Path:
+    """Berth's shipped system ``name``, as `berth build-fmus` builds it (an .ssp under BERTH_FMU_DIR/systems)."""
+    return Path(os.environ.get("BERTH_FMU_DIR", "build/fmus")) / "systems" / f"{name}.ssp"
+
+
 def plant_path(sc, override: str | None = None) -> Path:
-    """The FMU of scenario ``sc`` (``override`` from the command line wins)."""
+    """The plant file of scenario ``sc``: an FMU or a system structure (``override`` from the command line wins)."""
     v = sc.vessel
-    return Path(override or v.fmu or default_fmu_path(v.model, v.fmi_version, v.implementation))
+    if override:
+        return Path(override)
+    if v.system:
+        from messages.scenario import is_shipped_system
+
+        return shipped_system_path(v.system) if is_shipped_system(v.system) else Path(v.system)
+    return Path(v.fmu or default_fmu_path(v.model, v.fmi_version, v.implementation))
+
+
+def make_plant(sc, path: Path, unzip_dir: Path | None = None) -> FmuPlant | SystemPlant:
+    """The plant object of scenario ``sc`` on ``path`` (one FMU, or a system of FMUs), not yet set up: its
+    interface resolved and the scenario's event targets checked; PlantConfigError naming the scenario."""
+    commands = load_vessel(sc.vessel.model).commands
+    v = sc.vessel
+    try:
+        if is_system_file(path):
+            if not path.is_file() and v.system and path == shipped_system_path(v.system):
+                raise PlantConfigError(f"vessel.system = {v.system!r}: no such shipped system ({path}); build them "
+                                       "with `berth build-fmus` (make fmus), or name a system file")
+            plant = SystemPlant(path, commands, inputs=v.inputs, outputs=v.outputs, ports=v.ports,
+                                unzip_dir=unzip_dir, key="vessel.ports", step_s=sc.run.step_s,
+                                master=MasterOptions(v.master.algorithm, v.master.order, v.master.step_multiples))
+        else:
+            plant = FmuPlant(path, commands, inputs=v.inputs, outputs=v.outputs, ports=v.ports, unzip_dir=unzip_dir,
+                             key="vessel.ports")
+    except PlantConfigError as exc:
+        raise _prefixed(sc, exc) from None
+    try:
+        for i, ev in enumerate(sc.events):
+            try:
+                plant.check_event_target(ev.target, ev.action)
+            except PlantConfigError as exc:
+                raise PlantConfigError(str(exc).replace("events: ", f"events[{i}].target: ", 1)) from None
+    except PlantConfigError as exc:
+        plant.close()
+        raise _prefixed(sc, exc) from None
+    return plant
 
 
 def _src(sc) -> str:
@@ -69,26 +111,16 @@ def _check_against_scenario(sc, itf: PlantInterface, where: str) -> None:
 
 def check_interface(sc, path: Path) -> PlantInterface:
     """The plant's interface resolved against scenario ``sc`` from its model description alone (no load)."""
-    try:
-        md = read_fmu(path)
-        itf = resolve_interface(md, vessel_commands=load_vessel(sc.vessel.model).commands, inputs=sc.vessel.inputs,
-                                outputs=sc.vessel.outputs, ports=sc.vessel.ports,
-                                where=f"FMU {path.name} (model {md.modelName!r}, FMI {md.fmiVersion})",
-                                key="vessel.ports")
-    except PlantConfigError as exc:
-        raise _prefixed(sc, exc) from None
+    plant = make_plant(sc, path)
+    plant.close()
+    itf = plant.interface
     _check_against_scenario(sc, itf, f"the plant {path.name} (model {itf.model_name!r})")
     return itf
 
 
 def open_plant(sc, path: Path, unzip_dir: Path | None = None) -> FmuPlant:
     """Load, check, initialise (start pose, velocity, current, internal step) and start-check the plant."""
-    try:
-        plant = FmuPlant(path, load_vessel(sc.vessel.model).commands, inputs=sc.vessel.inputs,
-                         outputs=sc.vessel.outputs, ports=sc.vessel.ports, unzip_dir=unzip_dir,
-                         key="vessel.ports")
-    except PlantConfigError as exc:
-        raise _prefixed(sc, exc) from None
+    plant = make_plant(sc, path, unzip_dir)
     where = f"the plant {path.name} (model {plant.interface.model_name!r})"
     try:
         _check_against_scenario(sc, plant.interface, where)
