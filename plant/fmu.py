@@ -593,7 +593,7 @@ class FmuPlant:
 
     def apply_event(self, target: str, action: str, value: float) -> str:
         """Apply one scenario event now (before the next step); returns what was done, for the record."""
-        return self._targets.apply(self._inst, target, action, value)
+        return self._targets.apply(target, action, value)
 
     def set_inputs(self, values: Sequence[float]) -> None:
         """Set the command inputs (SI), in ``interface.commands`` order."""

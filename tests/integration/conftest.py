@@ -13,17 +13,21 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
     """name -> path of Berth's FMUs (FMI 2.0 MilliAmpere, NorthernClipper, MilliAmpereAlt; FMI 3.0 MilliAmpere3,
     NorthernClipper3 in fmi3/), built into a session tmp dir."""
     return build_fmus(tmp_path_factory.mktemp("fmus"), ["MilliAmpere", "NorthernClipper", "MilliAmpereAlt",
-                                                        "MilliAmpere3", "NorthernClipper3"])
+                                                        "MilliAmpere3", "NorthernClipper3", "Environment",
+                                                        "MilliAmpereThrusters", "NorthernClipperThrusters"])
 
 
 @pytest.fixture(scope="session")
 def fmu_dir(built_fmus) -> Path:
     """The folder holding the session's FMUs (what BERTH_FMU_DIR points runs at), with the native (compiled C)
-    FMUs in native/ and native3/, which runs pick by default, as after `make fmus`."""
+    FMUs in native/ and native3/, which runs pick by default, and the shipped systems in systems/, as after
+    `make fmus`."""
     from fmus.native.build import build_native_fmus
+    from fmus.systems import build_systems
 
     d = built_fmus["MilliAmpere"].parent
     build_native_fmus(d)
+    build_systems(d)
     return d
 
 
