@@ -349,3 +349,12 @@ def test_milliampere_docks_through_thrusters_wind_and_a_current_step(berth_run):
     r = berth_run("scenarios/milliampere_thrusters_wind.toml")
     assert r.docked, r.failure
     assert r.min_clearance_m > 0.0
+
+
+@pytest.mark.slow
+def test_clipper_thruster_failure_ends_as_documented(berth_run):
+    """scenarios/clipper_thruster_failure.toml: thruster 2 fails at 60 s; the ship still reaches and holds the pose."""
+    r = berth_run("scenarios/clipper_thruster_failure.toml")
+    assert [e.step for e in r.events if e.kind == "scenario_event"] == [600]
+    assert r.reached, r.failure
+    assert r.trajectory.t[-1] > 60.0
