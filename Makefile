@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.berth-installed
 FMU_DIR := build/fmus
 FMU_STAMP := $(FMU_DIR)/.built
-FMU_SOURCES := $(wildcard fmus/*.py) $(wildcard fmus/data/*.toml) $(wildcard fmus/native/*.py) $(wildcard fmus/native/src/*)
+FMU_SOURCES := $(wildcard fmus/*.py) $(wildcard fmus/data/*.toml) $(wildcard fmus/systems/*/*) $(wildcard fmus/native/*.py) $(wildcard fmus/native/src/*)
 PYTEST_ARGS ?=
 
 .PHONY: setup fmus demo demo-clipper test test-fast clean
@@ -27,7 +27,7 @@ fmus: $(FMU_STAMP)
 
 # The main job: the milliAmpere docks at the quay (planner + DP controller + FMU), into runs/demo. Then the
 # other shipped demos, each into its own runs/demo-* folder.
-DEMOS := milliampere_station_keeping clipper_station_keeping clipper_open_harbor
+DEMOS := milliampere_station_keeping clipper_station_keeping clipper_open_harbor milliampere_thrusters_wind
 
 demo: fmus
 	$(PY) -m berth.cli run scenarios/milliampere_open_harbor.toml --out runs/demo --run-id demo

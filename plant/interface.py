@@ -16,7 +16,9 @@ Profiles (``[vessel] inputs`` / ``outputs`` in the scenario):
 Further optional roles: the initial state ``x0 y0 psi0 u0 v0 r0`` (parameters; without them the plant's first
 outputs must match the scenario's start), the azimuth feedback ``alpha1_actual alpha2_actual`` and their
 initial values ``alpha1_0 alpha2_0`` (thruster plants of a vessel with azimuths), the ocean current
-``current_speed`` (m/s) and ``current_direction`` (rad, the NED direction it flows towards), and the
+``current_speed`` (m/s) and ``current_direction`` (rad, the NED direction it flows towards; a parameter, or an
+input, which scenario events may change during the run), an external force ``X_ext Y_ext N_ext`` (inputs, body
+frame: left at their start value, driven by an Environment component in a system, or set by events), and the
 integrator step ``h_int`` (s). A role that is not mapped in ``[vessel.ports]`` is looked up under its own name.
 
 Checks (all before anything runs, each a ``PlantConfigError`` naming the role, the variable and the fix): an
