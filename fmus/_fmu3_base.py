@@ -3,7 +3,9 @@
 ``VesselSlave3`` puts ``VesselCore`` in front of ``pythonfmu3.Fmi3Slave``: the core's variables become
 ``Float64``s with their ``unit`` (plus the independent variable ``time``, s, that FMI 3.0 requires), the units go to pythonfmu3's ``<UnitDefinitions>``, the DefaultExperiment is
 pythonfmu3's own. The same variable names, causalities, units, parameters, dynamics and failure behaviour as
-the FMI 2.0 FMUs, so the two step to the same floating-point trajectories.
+the FMI 2.0 FMUs, so the two step to the same floating-point trajectories. pythonfmu3 writes each output's
+``<Output valueReference=".."/>`` without dependencies; ``to_xml`` adds ``dependencies=""`` (an empty list, which
+the FMI 3.0 schema allows: the output depends on no input; every output is a state).
 
 pythonfmu3's loader finds the slave class with a regular expression over the script's source: the class
 statement itself must name ``Fmi3Slave`` among its bases (``class MilliAmpere(MilliAmpereVessel, VesselSlave3,
@@ -54,3 +56,9 @@ class VesselSlave3(VesselCore, Fmi3Slave):
 
     def _log_error(self, message: str) -> None:
         self.log(message, Fmi3Status.error)
+
+    def to_xml(self, model_options: dict[str, str] | None = None):
+        root = super().to_xml({} if model_options is None else model_options)
+        for output in root.findall("ModelStructure/Output"):
+            output.set("dependencies", "")
+        return root

@@ -1,10 +1,12 @@
 """The pythonfmu (FMI 2.0 co-simulation) adapter of Berth's vessel plant FMUs; the logic is in ``_fmu_core``.
 
 ``VesselSlave`` puts ``VesselCore`` in front of ``pythonfmu.Fmi2Slave``: it registers the core's variables as
-``Real``s and logs through pythonfmu. pythonfmu 0.7 writes no units, so ``to_xml`` adds them to the model
-description it builds: a ``<UnitDefinitions>`` element (after ``<CoSimulation>``, as the FMI 2.0 schema orders
-``fmiModelDescription``'s children) with one ``<Unit>`` per unit used and the ``unit`` attribute of each
-``<Real>``. The DefaultExperiment is pythonfmu's own.
+``Real``s and logs through pythonfmu. pythonfmu 0.7 writes no units and no dependencies, so ``to_xml`` adds them
+to the model description it builds: a ``<UnitDefinitions>`` element (after ``<CoSimulation>``, as the FMI 2.0
+schema orders ``fmiModelDescription``'s children) with one ``<Unit>`` per unit used, the ``unit`` attribute of
+each ``<Real>``, and ``dependencies=""`` on every output ``<Unknown>`` of ``<ModelStructure>``: every output is
+a state, depending on no input directly (without the attribute a host must assume it depends on all of them,
+an algebraic loop in any system that feeds an output back). The DefaultExperiment is pythonfmu's own.
 """
 from __future__ import annotations
 
@@ -84,4 +86,6 @@ class VesselSlave(VesselCore, Fmi2Slave):
         children = list(root)
         root.insert(children.index(root.find("CoSimulation")) + 1,
                     unit_definitions(dict.fromkeys(v.unit for v in variables)))
+        for unknown in root.findall("ModelStructure/Outputs/Unknown"):
+            unknown.set("dependencies", "")
         return root

@@ -1,4 +1,5 @@
-"""Helpers shared by the plant integrators (``milliampere``, ``northern_clipper``): substep split, input checks.
+"""Helpers shared by the plant integrators (``milliampere``, ``northern_clipper``): substep split, input checks,
+the external force.
 
 Standard library only; bundled flat into the FMUs next to the dynamics modules.
 """
@@ -7,7 +8,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-__all__ = ["substeps", "finite_floats", "check_current"]
+__all__ = ["substeps", "finite_floats", "check_current", "external_tau", "add_external"]
 
 
 def substeps(t_span: float, h_int: float) -> tuple[int, float]:
@@ -47,3 +48,23 @@ def check_current(speed: float, direction: float) -> tuple[float, float]:
     if not math.isfinite(direction):
         raise ValueError(f"current_direction must be a finite angle in rad, got {direction!r}")
     return speed, direction
+
+
+def external_tau(tau_ext: Sequence[float] | None) -> tuple[float, float, float] | None:
+    """An external body-frame force ``[X_ext, Y_ext, N_ext]`` (N, N, N m) as three finite floats, or None if it is
+    None or all zero (then the thrust is used as it is); ValueError if the size or a value is wrong."""
+    if tau_ext is None:
+        return None
+    X, Y, N = finite_floats(tau_ext, 3, "tau_ext")
+    return (X, Y, N) if (X != 0.0 or Y != 0.0 or N != 0.0) else None
+
+
+def add_external(tau: Sequence[float], ext: tuple[float, float, float] | None) -> tuple[float, float, float]:
+    """``tau + ext``, each component added only where ``ext`` is non-zero: adding 0.0 is not bitwise neutral
+    (-0.0 + 0.0 = +0.0), and a zero external force must leave the trajectory bit-identical. The native FMUs
+    (``berth_add_external`` in fmus/native/src/berth_core.c) add the same way."""
+    X, Y, N = tau
+    if ext is None:
+        return X, Y, N
+    Xe, Ye, Ne = ext
+    return (X + Xe if Xe != 0.0 else X, Y + Ye if Ye != 0.0 else Y, N + Ne if Ne != 0.0 else N)

@@ -1,9 +1,11 @@
 """FMU wrapper of the milliAmpere plant (pythonfmu, FMI 2.0 co-simulation); dynamics in ``milliampere``.
 
 Model ``MilliAmpere``. Inputs ``fx1, fy1, fx2, fy2`` (N, body frame; thruster 1 forward at x = +1.8 m,
-thruster 2 aft); outputs ``x, y, psi`` (m, m, rad, NED; psi not wrapped) and ``u, v, r`` (m/s, m/s, rad/s, body
-frame); parameters ``x0, y0, psi0, u0, v0, r0`` (initial state), ``current_speed`` (m/s), ``current_direction``
-(rad, NED direction the current flows towards) and ``h_int`` (internal RK4 step, s). The variable table with
+thruster 2 aft), ``current_speed`` (m/s), ``current_direction`` (rad, NED direction the current flows towards)
+and ``X_ext, Y_ext, N_ext`` (N, N, N.m: external body-frame force and moment, added to the thrust); outputs
+``x, y, psi`` (m, m, rad, NED; psi not wrapped) and ``u, v, r`` (m/s, m/s, rad/s, body frame), none depending
+directly on an input; parameters ``x0, y0, psi0, u0, v0, r0`` (initial state) and ``h_int`` (internal RK4
+step, s). The variable table with
 units is ``_fmu_vessels.MilliAmpereVessel``; ``fmu_milliampere3`` is the same plant as an FMI 3.0 FMU.
 
 ``MilliAmpereAlt`` (built by ``fmus.build`` from a two-line subclass) is the same plant with every variable
@@ -29,6 +31,7 @@ ALT_NAMES = {
     "x": "north", "y": "east", "psi": "heading", "u": "surge", "v": "sway", "r": "yaw_rate",
     "x0": "north0", "y0": "east0", "psi0": "heading0", "u0": "surge0", "v0": "sway0", "r0": "yaw_rate0",
     "current_speed": "stream_speed", "current_direction": "stream_direction", "h_int": "internal_step",
+    "X_ext": "ext_surge_force", "Y_ext": "ext_sway_force", "N_ext": "ext_yaw_moment",
 }
 """Canonical variable name -> variable name in the ``MilliAmpereAlt`` FMU."""
 

@@ -10,7 +10,9 @@ Simulation model (Pedersen 2019, thesis 3.2.1-3.2.3, damping structure and coeff
     eta_dot = R(psi) nu                                   (2.2.1, 2.2.3)
     M nu_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau = B f    (2.2.2, 3.2.9-3.2.10)
 
-Each thruster's force vector (fx_j, fy_j) is saturated in magnitude to ``f_max``, keeping its direction.
+Each thruster's force vector (fx_j, fy_j) is saturated in magnitude to ``f_max``, keeping its direction. An
+external body-frame force ``tau_ext = [X_ext, Y_ext, N_ext]`` (wind, waves; held over the step) is added to tau
+after the saturation: tau = B sat(f) + tau_ext.
 
 Ocean current: a constant, irrotational current of speed Vc (m/s) flowing towards the NED direction beta_c
 (rad) gives the relative velocity nu_r = nu - R(psi)^T [Vc cos beta_c, Vc sin beta_c, 0]. The model above
@@ -37,9 +39,9 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 try:
-    from ._rk4 import check_current, finite_floats, substeps
+    from ._rk4 import add_external, check_current, external_tau, finite_floats, substeps
 except ImportError:  # flat inside the FMU
-    from _rk4 import check_current, finite_floats, substeps
+    from _rk4 import add_external, check_current, external_tau, finite_floats, substeps
 
 if TYPE_CHECKING:
     from fmus.params import MilliAmpereParams
@@ -190,20 +192,27 @@ class MilliAmpereModel:
                               current_speed * math.sin(current_direction))
         self._rhs_ned = _ned_force(self._rhs)
 
-    def derivative(self, state: Sequence[float], cmd: Sequence[float]) -> np.ndarray:
-        """d/dt [x, y, psi, u, v, r] for the command ``cmd = [fx1, fy1, fx2, fy2]`` (N)."""
+    def derivative(self, state: Sequence[float], cmd: Sequence[float],
+                   tau_ext: Sequence[float] | None = None) -> np.ndarray:
+        """d/dt [x, y, psi, u, v, r] for the command ``cmd = [fx1, fy1, fx2, fy2]`` (N) and the external
+        body-frame force ``tau_ext = [X_ext, Y_ext, N_ext]`` (N, N, N m; None: none)."""
         _, _, psi, u, v, r = (float(s) for s in state)
-        return np.array(self._rhs(psi, u, v, r, *_saturated_tau(*self._tau_args, [float(c) for c in cmd])))
+        tau = add_external(_saturated_tau(*self._tau_args, [float(c) for c in cmd]), external_tau(tau_ext))
+        return np.array(self._rhs(psi, u, v, r, *tau))
 
-    def advance(self, state: Sequence[float], cmd: Sequence[float], t_span: float, h_int: float = 0.01) -> np.ndarray:
+    def advance(self, state: Sequence[float], cmd: Sequence[float], t_span: float, h_int: float = 0.01,
+                tau_ext: Sequence[float] | None = None) -> np.ndarray:
         """Integrate ``state`` over ``t_span`` seconds with ``cmd`` held constant (zero-order hold).
 
         Classical RK4 with step ``h_int`` (s); the last substep is shortened so the result is the state at
-        exactly ``t_span``. Returns the new state ``[x, y, psi, u, v, r]``.
+        exactly ``t_span``. ``tau_ext = [X_ext, Y_ext, N_ext]`` (N, N, N m), held constant too, is added to the
+        saturated thrust (a zero or None external force leaves the result bit-identical to none). Returns the
+        new state ``[x, y, psi, u, v, r]``.
         """
         n, h_last = substeps(t_span, h_int)
         state = finite_floats(state, 6, "state")
-        return _rk4(self._rhs, state, _saturated_tau(*self._tau_args, finite_floats(cmd, 4, "cmd")), n, h_int, h_last)
+        tau = add_external(_saturated_tau(*self._tau_args, finite_floats(cmd, 4, "cmd")), external_tau(tau_ext))
+        return _rk4(self._rhs, state, tau, n, h_int, h_last)
 
     def advance_tau(self, state: Sequence[float], tau: Sequence[float], t_span: float,
                     h_int: float = 0.01) -> np.ndarray:

@@ -19,6 +19,9 @@ read as a direction: it is mapped to its representative on the arc (so -170 deg 
 1); a command pointing into the illegal sector is clipped to the nearer limit. Within an RK4 substep the angle
 trajectory is evaluated exactly (piecewise linear), so tau(t) is exact at every RK4 stage.
 
+External force: ``tau_ext = [X_ext, Y_ext, N_ext]`` (N, N, N m, body frame; wind, waves), held over the step, is
+added to the thrust at every RK4 stage: tau = T(alpha) sat(f) + tau_ext.
+
 Ocean current: a constant, irrotational current of speed Vc (m/s) flowing towards the NED direction beta_c
 (rad) enters through the relative velocity nu_r = nu - R(psi)^T [Vc cos beta_c, Vc sin beta_c, 0] in the
 damping, while M nu_dot keeps the velocity over ground. The approximation neglects M nu_c_dot with
@@ -35,9 +38,9 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 try:
-    from ._rk4 import check_current, finite_floats, substeps
+    from ._rk4 import add_external, check_current, external_tau, finite_floats, substeps
 except ImportError:  # flat inside the FMU
-    from _rk4 import check_current, finite_floats, substeps
+    from _rk4 import add_external, check_current, external_tau, finite_floats, substeps
 
 if TYPE_CHECKING:
     from fmus.params import NorthernClipperParams
@@ -150,31 +153,43 @@ class NorthernClipperModel:
         t2 = legal_angle(c2, self._amin[1], self._amax[1])
         return f1, f2, f3, t1, t2
 
-    def derivative(self, state: Sequence[float], cmd: Sequence[float]) -> np.ndarray:
-        """d/dt of the state ``[x, y, psi, u, v, r, alpha1, alpha2]`` for ``cmd = [f1, f2, f3, alpha1, alpha2]``.
+    def derivative(self, state: Sequence[float], cmd: Sequence[float],
+                   tau_ext: Sequence[float] | None = None) -> np.ndarray:
+        """d/dt of the state ``[x, y, psi, u, v, r, alpha1, alpha2]`` for ``cmd = [f1, f2, f3, alpha1, alpha2]``
+        and the external body-frame force ``tau_ext = [X_ext, Y_ext, N_ext]`` (N, N, N m; None: none).
 
         The angle rates are +-alpha_rate_max toward the (legal) commanded angle, 0 once there.
         """
         _, _, psi, u, v, r, a1, a2 = (float(s) for s in state)
         f1, f2, f3, t1, t2 = self._forces([float(c) for c in cmd])
         rate = self._rate
-        out = self._rhs(psi, u, v, r, *_tau(self._lx, self._ly, f1, f2, f3, a1, a2))
+        out = self._rhs(psi, u, v, r, *add_external(_tau(self._lx, self._ly, f1, f2, f3, a1, a2),
+                                                    external_tau(tau_ext)))
         return np.array(out + (math.copysign(rate, t1 - a1) if t1 != a1 else 0.0,
                                math.copysign(rate, t2 - a2) if t2 != a2 else 0.0))
 
-    def advance(self, state: Sequence[float], cmd: Sequence[float], t_span: float, h_int: float = 0.01) -> np.ndarray:
+    def advance(self, state: Sequence[float], cmd: Sequence[float], t_span: float, h_int: float = 0.01,
+                tau_ext: Sequence[float] | None = None) -> np.ndarray:
         """Integrate ``state`` over ``t_span`` seconds with ``cmd`` held constant (zero-order hold).
 
         Classical RK4 with step ``h_int`` (s) for eta and nu, the azimuth angles exactly; the last substep is
         shortened so the result is the state at exactly ``t_span``. The state's actual angles are first mapped
-        onto the legal arcs (a no-op for any state this model produced). Returns the new state.
+        onto the legal arcs (a no-op for any state this model produced). ``tau_ext = [X_ext, Y_ext, N_ext]``
+        (N, N, N m), held constant too, is added to the thrust at every stage (a zero or None external force
+        leaves the result bit-identical to none). Returns the new state.
         """
         n, h_last = substeps(t_span, h_int)
         x, y, psi, u, v, r, a1, a2 = finite_floats(state, 8, "state")
         f1, f2, f3, t1, t2 = self._forces(finite_floats(cmd, 5, "cmd"))
+        ext = external_tau(tau_ext)
         a1, a2 = self.initial_angles(a1, a2)
         rhs, lx, ly, rate = self._rhs, self._lx, self._ly, self._rate
-        tau_end = _tau(lx, ly, f1, f2, f3, a1, a2)
+        if ext is None:
+            thrust_tau = _tau
+        else:
+            def thrust_tau(*args):
+                return add_external(_tau(*args), ext)
+        tau_end = thrust_tau(lx, ly, f1, f2, f3, a1, a2)
         for i in range(n):
             h = h_int if i < n - 1 else h_last
             h2 = 0.5 * h
@@ -182,9 +197,10 @@ class NorthernClipperModel:
             if a1 == t1 and a2 == t2:
                 tau_mid = tau0
             else:
-                tau_mid = _tau(lx, ly, f1, f2, f3, move_toward(a1, t1, rate * h2), move_toward(a2, t2, rate * h2))
+                tau_mid = thrust_tau(lx, ly, f1, f2, f3, move_toward(a1, t1, rate * h2),
+                                     move_toward(a2, t2, rate * h2))
                 a1, a2 = move_toward(a1, t1, rate * h), move_toward(a2, t2, rate * h)
-                tau_end = _tau(lx, ly, f1, f2, f3, a1, a2)
+                tau_end = thrust_tau(lx, ly, f1, f2, f3, a1, a2)
             k1 = rhs(psi, u, v, r, *tau0)
             k2 = rhs(psi + h2 * k1[2], u + h2 * k1[3], v + h2 * k1[4], r + h2 * k1[5], *tau_mid)
             k3 = rhs(psi + h2 * k2[2], u + h2 * k2[3], v + h2 * k2[4], r + h2 * k2[5], *tau_mid)

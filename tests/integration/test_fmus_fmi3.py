@@ -11,7 +11,8 @@ from fmpy.fmi1 import FMICallException
 from fmus.build import build_fmus, validate
 
 from test_fmus import (
-    DT, EXPECTED_UNITS, MA_INPUTS, NC_INPUTS, NC_OUTPUTS, POSE_VEL, UNITS, base_units, ma_command, nc_command,
+    DT, ENV_INPUTS, EXPECTED_UNITS, MA_INPUTS, NC_INPUTS, NC_OUTPUTS, POSE_VEL, UNITS, base_units, ma_command,
+    ma_environment, nc_command, nc_environment,
 )
 
 pytestmark = pytest.mark.integration
@@ -20,6 +21,7 @@ VESSELS = {
     "MilliAmpere": (MA_INPUTS, POSE_VEL, ma_command),
     "NorthernClipper": (NC_INPUTS, NC_OUTPUTS, nc_command),
 }
+ENVIRONMENT = {"MilliAmpere": ma_environment, "NorthernClipper": nc_environment}
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +58,10 @@ def test_same_interface_as_fmi2(fmi3_fmus, name):
     assert (float(ex.startTime), float(ex.stopTime), float(ex.stepSize)) == (0.0, 600.0, 0.1)
 
 
+@pytest.mark.parametrize("environment", [False, True], ids=["constant_current", "environment_inputs"])
 @pytest.mark.parametrize("name", list(VESSELS))
-def test_fmi2_and_fmi3_step_to_the_same_trajectory(fmi3_fmus, open_plant, name):
+def test_fmi2_and_fmi3_step_to_the_same_trajectory(fmi3_fmus, open_plant, name, environment):
+    """Also with a varying external force and a current changed mid-run (``environment_inputs``)."""
     inputs, outputs, command = VESSELS[name]
     init = dict(x0=5.0, y0=-3.0, psi0=0.4, u0=0.8, v0=-0.1, r0=0.02, current_speed=0.3, current_direction=2.0)
     fmi2, fmi3 = (open_plant(fmi3_fmus[name][v], **init) for v in (2, 3))
@@ -65,6 +69,8 @@ def test_fmi2_and_fmi3_step_to_the_same_trajectory(fmi3_fmus, open_plant, name):
     worst, first = 0.0, None
     for k in range(3000):
         cmd = dict(zip(inputs, command(k)))
+        if environment:
+            cmd.update(ENVIRONMENT[name](k))
         fmi2.step(cmd)
         fmi3.step(cmd)
         a, b = fmi2.get(outputs), fmi3.get(outputs)
@@ -130,3 +136,33 @@ def test_two_fmi3_instances_and_both_vessels_in_one_process(fmi3_fmus, open_plan
     b.step(dict(zip(MA_INPUTS, [0.0] * 4)))
     assert not np.array_equal(a.get(POSE_VEL), b.get(POSE_VEL))
     assert c.get(["u"])[0] != b.get(["u"])[0]
+
+
+@pytest.mark.parametrize("name", list(VESSELS))
+def test_outputs_depend_on_no_input(fmi3_fmus, name):
+    """pythonfmu3 writes ``<Output valueReference=".."/>``; the adapter adds ``dependencies=""`` (an empty list,
+    valid in the FMI 3.0 schema: depends on no input). The current and the external force are inputs."""
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    with zipfile.ZipFile(fmi3_fmus[name][3]) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    outputs = root.findall("ModelStructure/Output")
+    assert len(outputs) == len(VESSELS[name][1])
+    assert all(o.get("dependencies") == "" for o in outputs)
+    md = fmpy.read_model_description(fmi3_fmus[name][3])
+    assert [u.dependencies for u in md.outputs] == [[]] * len(outputs)
+    causality = {v.name: (v.causality, v.variability) for v in md.modelVariables}
+    assert all(causality[n] == ("input", "continuous") for n in ENV_INPUTS)
+
+
+def test_bad_current_between_steps_fails_the_step(fmi3_fmus, open_plant):
+    plant = open_plant(fmi3_fmus["MilliAmpere"][3], u0=0.5, current_speed=0.2)
+    plant.step(dict(zip(MA_INPUTS, ma_command(0))))
+    before = plant.get(POSE_VEL)
+    with pytest.raises(FMICallException, match="fmi3DoStep"):
+        plant.step({"current_speed": -0.1})
+    plant.t -= DT
+    assert np.array_equal(plant.get(POSE_VEL), before)
+    plant.step({"current_speed": 0.1, "X_ext": 50.0})
+    assert np.all(np.isfinite(plant.get(POSE_VEL))) and not np.array_equal(plant.get(POSE_VEL), before)

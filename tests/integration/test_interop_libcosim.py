@@ -1,7 +1,8 @@
 """Berth's FMI 2.0 plant FMUs in OSP's co-simulation engine (libcosim master, through libcosimpy).
 
-Each FMU is run twice with the same parameters and the same varying thruster commands: once in libcosim's
-fixed-step execution (initial values through ``real_initial_value``, commands through an override manipulator,
+Each FMU is run twice with the same parameters and the same varying thruster commands (and, in the
+``environment_inputs`` cases, the current and the external force, which are inputs too): once in libcosim's
+fixed-step execution (initial values through ``real_initial_value``, inputs through an override manipulator,
 η and ν read back each step through a last-value observer), once through fmpy's low-level API. The two must
 agree to 1e-9 at every step, and bit for bit when fmpy is given libcosim's own step sizes. A second test loads
 a two-FMU system (two instances of one vessel FMU with one connection) from an ``OspSystemStructure.xml``
@@ -61,6 +62,20 @@ def nc_command(k: int) -> list[float]:
 
 
 COMMANDS = {"MilliAmpere": ma_command, "NorthernClipper": nc_command}
+ENV_INPUTS = ("current_speed", "current_direction", "X_ext", "Y_ext", "N_ext")
+ENV_SCALE = {"MilliAmpere": (1.0, 1.0, 1.0), "NorthernClipper": (500.0, 500.0, 3e4)}
+
+
+def environment(model: str, k: int) -> list[float]:
+    """The environment inputs (``ENV_INPUTS``) at step k: the current of ``PARAMETERS`` until step 200, then
+    others, and a varying external force and moment, zero over stretches (and before step 50)."""
+    t = k * DT
+    sx, sy, sn = ENV_SCALE[model]
+    on = k % 150 >= 50
+    speed = [PARAMETERS[model]["current_speed"], 0.6, 0.1][k // 200]
+    direction = [PARAMETERS[model]["current_direction"], -1.0, 0.5][k // 200]
+    return [speed, direction, sx * 80.0 * math.sin(0.2 * t) if on else 0.0,
+            sy * 40.0 * math.cos(0.1 * t) if on else -0.0, sn * 20.0 * math.sin(0.15 * t) if on else 0.0]
 
 
 @pytest.fixture(scope="module")
@@ -162,14 +177,19 @@ def run_libcosim(path: Path, parameters: dict[str, float], inputs: tuple[str, ..
 
 # -- tests --------------------------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("env", [False, True], ids=["commands", "environment_inputs"])
 @pytest.mark.parametrize("key", ["MilliAmpere", "NorthernClipper", "native/MilliAmpere", "native/NorthernClipper"])
-def test_libcosim_steps_the_fmu_as_fmpy_does(fmus, tmp_path, key):
+def test_libcosim_steps_the_fmu_as_fmpy_does(fmus, tmp_path, key, env):
     """Within 1e-9 of fmpy with h = 0.1 (measured: ~1e-13, from libcosim's step sizes), and bit-identical
-    to fmpy given libcosim's own (t, h)."""
+    to fmpy given libcosim's own (t, h). ``environment_inputs``: the current and the external force are inputs
+    set through the override manipulator each step too, the current changed mid-run."""
     path = _fmu(fmus, key)
     model = model_of(key)
     inputs, outputs, parameters = INPUTS[model], OUTPUTS[model], PARAMETERS[model]
     commands = [COMMANDS[model](k) for k in range(N_STEPS)]
+    if env:
+        inputs = inputs + ENV_INPUTS
+        commands = [cmd + environment(model, k) for k, cmd in enumerate(commands)]
 
     cosim, t_end = run_libcosim(path, parameters, inputs, outputs, commands)
     ref = run_fmpy(path, tmp_path / "fmpy", parameters, inputs, outputs, commands)
@@ -187,6 +207,11 @@ def test_libcosim_steps_the_fmu_as_fmpy_does(fmus, tmp_path, key):
     assert np.hypot(*(ref[0, :2] - eta0)) < 1.0
     assert np.hypot(*(ref[-1, :2] - eta0)) > 10.0
     assert np.ptp(ref[:, 5]) > 1e-3
+    if env:  # the environment inputs reached the FMU
+        plain = run_fmpy(path, tmp_path / "plain", parameters, INPUTS[model], outputs,
+                         [COMMANDS[model](k) for k in range(N_STEPS)])
+        assert np.array_equal(plain[:50], ref[:50])  # the same current, no external force yet
+        assert float(np.max(np.abs(plain[-1, :2] - ref[-1, :2]))) > 0.1
 
 
 OSP_XML = """<?xml version="1.0" encoding="utf-8"?>

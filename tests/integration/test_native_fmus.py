@@ -54,6 +54,20 @@ def nc_command(k: int) -> list[float]:
 
 
 COMMANDS = {"MilliAmpere": ma_command, "NorthernClipper": nc_command}
+ENV_INPUTS = ("current_speed", "current_direction", "X_ext", "Y_ext", "N_ext")
+
+
+def environment(name: str, k: int) -> dict[str, float]:
+    """Varying environment inputs: an external force and moment (zero, -0.0 or non-zero over stretches) and a
+    current that changes every 250 steps (sometimes to the same value, sometimes to no current)."""
+    t = k * DT
+    scale = (1.0, 1.0, 1.0) if name == "MilliAmpere" else (500.0, 500.0, 3e4)
+    on = k % 170 >= 40
+    return {"X_ext": scale[0] * 90.0 * math.sin(0.3 * t) if on else 0.0,
+            "Y_ext": scale[1] * 50.0 * math.cos(0.11 * t) if k % 230 >= 60 else -0.0,
+            "N_ext": scale[2] * 30.0 * math.sin(0.07 * t) if on else -0.0,
+            "current_speed": [0.3, 0.3, 0.6, 0.0, 0.15][(k // 250) % 5],
+            "current_direction": [2.0, -1.0, -1.0, 0.4][(k // 300) % 4]}
 
 
 @pytest.fixture(scope="module")
@@ -105,9 +119,12 @@ def _saturates(name: str, steps: int) -> bool:
     return bool((cmds[:, :3] > p.f_max).any(axis=1).mean() > 0.1)
 
 
+@pytest.mark.parametrize("env", [False, True], ids=["constant_current", "environment_inputs"])
 @pytest.mark.parametrize("name", list(VESSELS))
 @pytest.mark.parametrize("folder", ["native", "native3"])
-def test_trajectory_equals_the_pythonfmu_fmu(fmus, open_plant, name, folder):
+def test_trajectory_equals_the_pythonfmu_fmu(fmus, open_plant, name, folder, env):
+    """The same doubles as the pythonfmu FMU; ``environment_inputs``: also with a varying external force and a
+    current changed mid-run (set between steps, as a connected Environment FMU does)."""
     inputs, outputs = VESSELS[name]
     init = dict(x0=5.0, y0=-3.0, psi0=0.4, u0=0.8, v0=-0.1, r0=0.02)
     native = open_plant(fmus[f"{folder}/{name}"], **init, **CURRENT[name])
@@ -116,10 +133,12 @@ def test_trajectory_equals_the_pythonfmu_fmu(fmus, open_plant, name, folder):
     worst = 0.0
     for k in range(3000):
         cmd = dict(zip(inputs, COMMANDS[name](k)))
+        if env:
+            cmd.update(environment(name, k))
         native.step(cmd)
         ref.step(cmd)
         worst = max(worst, float(np.max(np.abs(native.get(outputs) - ref.get(outputs)))))
-    assert worst <= 1e-9
+    assert worst == 0.0
     final = ref.get(outputs)
     assert np.hypot(final[0] - 5.0, final[1] + 3.0) > 20.0  # the vessel went somewhere
 
@@ -131,8 +150,9 @@ def test_fmu_state_round_trip(fmus, open_plant, name, folder):
     command = COMMANDS[name]
     plant = open_plant(fmus[f"{folder}/{name}"], u0=0.5, **CURRENT[name])
     for k in range(1000):
-        plant.step(dict(zip(inputs, command(k))))
+        plant.step({**dict(zip(inputs, command(k))), **environment(name, k)})
     assert plant.t == pytest.approx(100.0)
+    held = environment(name, 999)
     saved, t_saved = plant.get_state(), plant.t
     blob = plant.serialize(saved)
 
@@ -144,8 +164,12 @@ def test_fmu_state_round_trip(fmus, open_plant, name, folder):
         return np.array(rows)
 
     first = continuation(plant)
+    # Another current (the model is rebuilt for it) and force, then back to the save point: restoring brings
+    # back the saved environment inputs, and the model for the saved current.
+    plant.step({"current_speed": 0.9, "current_direction": 0.1, "X_ext": 1.0})
     plant.set_state(saved)
     plant.t = t_saved
+    assert plant.get(list(ENV_INPUTS)).tolist() == [held[n] for n in ENV_INPUTS]
     assert np.array_equal(continuation(plant), first)
 
     # A fresh instance given the serialized state continues identically: no internal state is lost.
@@ -223,8 +247,12 @@ def test_fmi1_foreign_plant_equals_the_native_fmi2_plant(fmus, open_plant):
     worst = 0.0
     for k in range(3000):
         cmd_kn = [c / 1000.0 for c in ma_command(k)]
-        ferry.step({FERRY_NAMES[n]: c for n, c in zip(inputs, cmd_kn)})
-        native.step({n: _si(n, c) for n, c in zip(inputs, cmd_kn)})
+        # The current (knots, deg) changes between steps, the external force (canonical names, N) too.
+        env = {"current_speed": [1.2, 0.0, 0.4][(k // 700) % 3], "current_direction": [115.0, -30.0][(k // 900) % 2],
+               "X_ext": 40.0 * math.sin(0.01 * k), "Y_ext": 0.0, "N_ext": -25.0 if k % 500 < 250 else 0.0}
+        ferry.step({**{FERRY_NAMES[n]: c for n, c in zip(inputs, cmd_kn)},
+                    **{FERRY_NAMES.get(n, n): v for n, v in env.items()}})
+        native.step({**{n: _si(n, c) for n, c in zip(inputs, cmd_kn)}, **{n: _si(n, v) for n, v in env.items()}})
         got = [_si(n, v) for n, v in zip(outputs, ferry.get([FERRY_NAMES[n] for n in outputs]))]
         worst = max(worst, float(np.max(np.abs(np.array(got) - native.get(outputs)))))
     assert worst <= 1e-9
@@ -258,6 +286,57 @@ def test_bad_parameter_fails_initialization(fmus, open_plant, key):
         plant.start(**{name: -1.0})
 
 
+def _structure(path: Path):
+    import xml.etree.ElementTree as ET
+
+    with zipfile.ZipFile(path) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+@pytest.mark.parametrize("name", list(VESSELS))
+def test_outputs_depend_on_no_input_in_every_fmi_version(fmus, tmp_path, name):
+    """FMI 2.0 ``<Unknown dependencies=""/>``, FMI 3.0 ``<Output dependencies=""/>``, FMI 1.0 an empty
+    ``<DirectDependency/>`` per output (without it an FMI 1.0 output depends on all inputs); the current and the
+    external force are inputs everywhere."""
+    _, outputs = VESSELS[name]
+    fmi1 = build_native_fmu(name.lower() if name == "MilliAmpere" else "northern_clipper", 1, tmp_path / "v1.fmu")
+    assert validate(fmi1) == []
+    md2, md3 = _structure(fmus[f"native/{name}"]), _structure(fmus[f"native3/{name}"])
+    unknowns = md2.findall("ModelStructure/Outputs/Unknown")
+    assert len(unknowns) == len(outputs) and all(u.get("dependencies") == "" for u in unknowns)
+    out3 = md3.findall("ModelStructure/Output")
+    assert len(out3) == len(outputs) and all(o.get("dependencies") == "" for o in out3)
+    md1 = _structure(fmi1)
+    for sv in md1.iter("ScalarVariable"):
+        dependency = sv.find("DirectDependency")
+        if sv.get("causality") == "output":
+            assert dependency is not None and len(dependency) == 0, sv.get("name")
+        else:
+            assert dependency is None
+    for md in (md1, md2):
+        causality = {sv.get("name"): (sv.get("causality"), sv.get("variability")) for sv in md.iter("ScalarVariable")}
+        assert all(causality[n] == ("input", "continuous") for n in ENV_INPUTS)
+    assert all(v.get("causality") == "input" for v in md3.iter("Float64") if v.get("name") in ENV_INPUTS)
+
+
+@pytest.mark.parametrize("bad", [dict(current_speed=-0.5), dict(current_direction=math.nan),
+                                 dict(X_ext=math.inf), dict(N_ext=math.nan)])
+@pytest.mark.parametrize("key", ["native/MilliAmpere", "native3/NorthernClipper", "Ferry1"])
+def test_bad_environment_input_fails_the_step_and_keeps_the_state(fmus, open_plant, key, bad):
+    plant = open_plant(fmus[key])
+    names = FERRY_NAMES if key == "Ferry1" else {}  # Ferry1: the current in knots and deg, X_ext... in N
+    commands = [names.get(n, n) for n in VESSELS["NorthernClipper" if "Clipper" in key else "MilliAmpere"][0]]
+    outputs = [v.name for v in plant.md.modelVariables if v.causality == "output"]
+    plant.step({**dict.fromkeys(commands, 0.1), names.get("current_speed", "current_speed"): 0.2})
+    before = plant.get(outputs)
+    with pytest.raises(FMICallException, match="DoStep"):
+        plant.step({names.get(n, n): v for n, v in bad.items()})
+    assert np.array_equal(plant.get(outputs), before)
+    plant.t -= DT
+    plant.step({names.get(n, n): (0.1 if n == "current_speed" else 0.0) for n in bad})
+    assert np.all(np.isfinite(plant.get(outputs))) and not np.array_equal(plant.get(outputs), before)
+
+
 def test_error_message_reaches_the_fmi2_logger(fmus, tmp_path):
     md = fmpy.read_model_description(str(fmus["native/MilliAmpere"]))
     fmpy.extract(str(fmus["native/MilliAmpere"]), unzipdir=tmp_path)
@@ -280,10 +359,16 @@ def test_error_message_reaches_the_fmi2_logger(fmus, tmp_path):
     fmu.setReal([0], [math.nan])
     with pytest.raises(FMICallException):
         fmu.doStep(0.0, DT)
-    fmu.terminate()
-    fmu.freeInstance()
     assert messages and messages[-1][0] == 3 and messages[-1][1] == "logStatusError"
     assert "input fx1 = nan" in messages[-1][2] and "not advanced" in messages[-1][2]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    fmu.setReal([0, vr["current_speed"]], [0.0, -0.25])
+    with pytest.raises(FMICallException):
+        fmu.doStep(0.0, DT)
+    assert "bad current (current_speed, current_direction) at t = 0 s: current_speed must be a finite speed >= 0" \
+        in messages[-1][2] and "-0.25" in messages[-1][2] and "not advanced" in messages[-1][2]
+    fmu.terminate()
+    fmu.freeInstance()
 
 
 def test_rebuild_is_skipped_when_up_to_date(fmus):

@@ -8,7 +8,7 @@ import pytest
 
 from fmus import milliampere as ma
 from fmus import northern_clipper as nc
-from fmus._rk4 import substeps
+from fmus._rk4 import add_external, substeps
 from fmus.params import load_vessel
 
 
@@ -231,6 +231,60 @@ def test_advance_rejects_bad_input(mp, cp):
         nc.NorthernClipperModel(cp).advance(np.zeros(6), [0] * 5, 0.1)
     with pytest.raises(ValueError, match="current_speed"):
         ma.MilliAmpereModel(mp, -1.0)
+
+
+# --- external force (X_ext, Y_ext, N_ext) ---
+
+def test_external_force_is_added_to_the_thrust(mp, cp):
+    ext = [120.0, -40.0, 25.0]
+    state = np.array([0, 0, 0.3, 0.5, 0.1, 0.02])
+    model = ma.MilliAmpereModel(mp, 0.2, 1.0)
+    f = [900.0, 0.0, 100.0, 50.0]  # thruster 1 beyond f_max: the external force is added after saturation
+    with_ext = model.derivative(state, f, ext)
+    tau = ma.thrust(mp, f) + ext
+    assert with_ext[3:] == pytest.approx(model.derivative(state, [0, 0, 0, 0])[3:] + np.linalg.solve(mp.M, tau),
+                                         rel=1e-12, abs=1e-15)
+    clipper = nc.NorthernClipperModel(cp)
+    cstate = np.array([0, 0, 0.3, 1.0, 0.2, 0.01, 0.4, -2.0])
+    cmd = [1e5, 5e4, 2e4, 0.4, -2.0]
+    ext = [3e4, -2e4, 1e6]
+    out = clipper.derivative(cstate, cmd, ext)
+    expected = np.linalg.solve(cp.M, cp.T(0.4, -2.0) @ nc.saturate_thrust(cp, cmd[:3]) + ext - cp.D @ cstate[3:6])
+    assert out[3:6] == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("vessel", ["milliampere", "northern_clipper"])
+def test_constant_surge_force_from_rest_accelerates_at_x_over_m11(mp, cp, vessel):
+    if vessel == "milliampere":
+        model, m11, X, zero_state, zero_cmd = ma.MilliAmpereModel(mp), mp.m11, 200.0, np.zeros(6), [0.0] * 4
+    else:
+        model, m11, X, zero_state, zero_cmd = nc.NorthernClipperModel(cp), cp.M[0, 0], 5e4, np.zeros(8), [0.0] * 5
+    out = model.advance(zero_state, zero_cmd, 1.0, 0.01, tau_ext=[X, 0.0, 0.0])
+    assert out[3] == pytest.approx(X / m11 * 1.0, rel=2e-2)  # u = X/m11 t: damping is small over 1 s
+    assert out[0] == pytest.approx(0.5 * X / m11, rel=2e-2)
+    assert out[1] == 0.0 and out[2] == 0.0 and out[4] == 0.0 and out[5] == 0.0
+    if vessel == "milliampere":  # the same as a thrust of X straight ahead, split over the two thrusters
+        assert np.array_equal(out, model.advance(zero_state, [X / 2, 0.0, X / 2, 0.0], 1.0, 0.01))
+
+
+@pytest.mark.parametrize("zero", [None, (0.0, 0.0, 0.0), (-0.0, -0.0, -0.0), (0.0, -0.0, 0.0)])
+def test_zero_external_force_leaves_the_trajectory_bit_identical(mp, cp, zero):
+    # Commands with signed zeros in tau: -0.0 + 0.0 would be +0.0, so a zero external force is not added.
+    ma_model, nc_model = ma.MilliAmpereModel(mp, 0.3, 2.0), nc.NorthernClipperModel(cp, 0.4, -1.0)
+    ma_state, nc_state = np.array([1.0, 2.0, 0.3, 0.0, -0.0, 0.0]), np.array([0, 0, 0.2, -0.0, 0.0, 0.0, 0.3, -0.3])
+    ma_cmd, nc_cmd = [-0.0, 0.0, -0.0, -0.0], [0.0, -0.0, -0.0, 0.3, -2.0]
+    assert np.array_equal(ma_model.advance(ma_state, ma_cmd, 0.1, 0.01, zero), ma_model.advance(ma_state, ma_cmd, 0.1))
+    assert np.array_equal(nc_model.advance(nc_state, nc_cmd, 0.1, 0.01, zero), nc_model.advance(nc_state, nc_cmd, 0.1))
+    if zero is not None:
+        tau = add_external((-0.0, 1.0, -0.0), zero)
+        assert tau == (-0.0, 1.0, -0.0) and [math.copysign(1.0, c) for c in tau] == [-1.0, 1.0, -1.0]
+
+
+def test_external_force_is_checked(mp, cp):
+    with pytest.raises(ValueError, match=r"tau_ext\[2\]"):
+        ma.MilliAmpereModel(mp).advance(np.zeros(6), [0] * 4, 0.1, 0.01, [0.0, 1.0, math.nan])
+    with pytest.raises(ValueError, match="tau_ext must have 3"):
+        nc.NorthernClipperModel(cp).advance(np.zeros(8), [0] * 5, 0.1, 0.01, [1.0, 2.0])
 
 
 # --- planning model (3.2.4-3.2.8) ---

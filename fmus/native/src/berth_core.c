@@ -1,9 +1,10 @@
 /* The FMI-independent part of Berth's native vessel FMUs (see berth_fmu.h).
  *
- * Behaviour follows the pythonfmu wrapper fmus/_fmu_base.py (VesselSlave): parameters are checked when
- * initialization ends; a step with a non-finite input, a bad step size or a non-finite result is refused with a
- * logged error and BERTH_DISCARD, leaving the instance at the start of the step; the FMU state holds
- * everything (time, inputs, plant state, parameters, whether initialized).
+ * Behaviour follows the pythonfmu wrappers (fmus/_fmu_core.py, VesselCore): parameters and the current are
+ * checked when initialization ends; the current inputs are read at the start of each step and the model is
+ * rebuilt only when they changed; a step with a non-finite input, an invalid current, a bad step size or a
+ * non-finite result is refused with a logged error and BERTH_DISCARD, leaving the instance at the start of the
+ * step; the FMU state holds everything (time, inputs, plant state, parameters, whether initialized).
  */
 #include <math.h>
 #include <stdarg.h>
@@ -14,7 +15,7 @@
 #include "berth_fmu.h"
 
 #define BERTH_SERIAL_MAGIC "BERTHFMU"
-#define BERTH_SERIAL_VERSION 1u
+#define BERTH_SERIAL_VERSION 2u
 
 typedef struct {
     char magic[8];
@@ -33,10 +34,10 @@ static const char *canonical_name(BerthKind kind, int index) {
 static void defaults(BerthInstance *b) {
     memset(&b->s, 0, sizeof b->s);
     memcpy(b->s.par, BERTH_PARAMETER_DEFAULTS, sizeof b->s.par);
+    memcpy(b->s.env, BERTH_ENVIRONMENT_DEFAULTS, sizeof b->s.env);
     berth_vessel_initial_state(b->s.par, b->s.state);
     b->s.mode = BERTH_INSTANTIATED;
-    b->model.vc_north = 0.0;
-    b->model.vc_east = 0.0;
+    memset(&b->model, 0, sizeof b->model);
 }
 
 BerthInstance *berth_new(const char *name, BerthEmit emit, void *host, int logging_on) {
@@ -85,6 +86,7 @@ static double *slot(BerthInstance *b, const BerthVariable *v) {
     case BERTH_INPUT: return &b->s.cmd[v->index];
     case BERTH_OUTPUT: return &b->s.state[v->index];
     case BERTH_PARAMETER: return &b->s.par[v->index];
+    case BERTH_ENVIRONMENT: return &b->s.env[v->index];
     default: return &b->s.time;
     }
 }
@@ -153,24 +155,46 @@ void berth_enter_initialization(BerthInstance *b, double start_time) {
     b->s.mode = BERTH_INITIALIZATION;
 }
 
-/* The plant model for the current parameters (the Python model's constructor and check_current). */
-static BerthStatus make_model(BerthInstance *b) {
-    double speed = b->s.par[BERTH_P_CURRENT_SPEED], direction = b->s.par[BERTH_P_CURRENT_DIRECTION];
-    const char *sn = canonical_name(BERTH_PARAMETER, BERTH_P_CURRENT_SPEED);
-    const char *dn = canonical_name(BERTH_PARAMETER, BERTH_P_CURRENT_DIRECTION);
+static int differs(double a, double b) { return memcmp(&a, &b, sizeof a) != 0; }
+
+/* The plant model for the current inputs (the Python model's constructor and check_current), rebuilt only if
+ * they differ from the ones it was built for (fmus/_fmu_core.py VesselCore._current_model), so a constant
+ * current costs two compares per step. An invalid current leaves no valid model and logs why, at
+ * initialization (at_init) or in the step from t. */
+static BerthStatus current_model(BerthInstance *b, int at_init, double t) {
+    double speed = b->s.env[BERTH_E_CURRENT_SPEED], direction = b->s.env[BERTH_E_CURRENT_DIRECTION];
+    if (b->model.valid && !differs(speed, b->model.speed) && !differs(direction, b->model.direction)) return BERTH_OK;
+    b->model.valid = 0;
+    const char *problem = NULL;
+    double got = speed;
     if (!(isfinite(speed) && speed >= 0.0)) {
-        berth_log(b, BERTH_ERROR, "%s: bad current parameters (%s, %s): current_speed must be a finite speed >= 0 "
-                  "m/s, got %.17g", BERTH_MODEL_NAME, sn, dn, speed);
+        problem = "current_speed must be a finite speed >= 0 m/s";
+    } else if (!isfinite(direction)) {
+        problem = "current_direction must be a finite angle in rad";
+        got = direction;
+    }
+    if (problem) {
+        char when[64];
+        if (at_init) snprintf(when, sizeof when, "at initialization");
+        else snprintf(when, sizeof when, "at t = %g s", t);
+        berth_log(b, BERTH_ERROR, "%s: bad current (%s, %s) %s: %s, got %.17g%s", BERTH_MODEL_NAME,
+                  canonical_name(BERTH_ENVIRONMENT, BERTH_E_CURRENT_SPEED),
+                  canonical_name(BERTH_ENVIRONMENT, BERTH_E_CURRENT_DIRECTION), when, problem, got,
+                  at_init ? "" : "; the plant was not advanced");
         return BERTH_ERROR;
     }
-    if (!isfinite(direction)) {
-        berth_log(b, BERTH_ERROR, "%s: bad current parameters (%s, %s): current_direction must be a finite angle "
-                  "in rad, got %.17g", BERTH_MODEL_NAME, sn, dn, direction);
-        return BERTH_ERROR;
-    }
+    b->model.speed = speed;
+    b->model.direction = direction;
     b->model.vc_north = speed * cos(direction);
     b->model.vc_east = speed * sin(direction);
+    b->model.valid = 1;
     return BERTH_OK;
+}
+
+void berth_add_external(const double ext[3], double tau[3]) {
+    for (int i = 0; i < 3; i++) {
+        if (ext[i] != 0.0) tau[i] = tau[i] + ext[i];
+    }
 }
 
 BerthStatus berth_exit_initialization(BerthInstance *b) {
@@ -187,7 +211,7 @@ BerthStatus berth_exit_initialization(BerthInstance *b) {
             return BERTH_ERROR;
         }
     }
-    if (make_model(b) != BERTH_OK) return BERTH_ERROR;
+    if (current_model(b, 1, b->s.time) != BERTH_OK) return BERTH_ERROR;
     berth_vessel_initial_state(b->s.par, b->s.state);
     b->s.initialized = 1;
     b->s.mode = BERTH_STEPPING;
@@ -206,6 +230,15 @@ BerthStatus berth_do_step(BerthInstance *b, double current_time, double step_siz
             return BERTH_DISCARD;
         }
     }
+    const double *ext = &b->s.env[BERTH_E_X_EXT];
+    for (int i = 0; i < 3; i++) {
+        if (!isfinite(ext[i])) {
+            berth_log(b, BERTH_ERROR, "%s: input %s = %g at t = %g s is not finite; the plant was not advanced",
+                      BERTH_MODEL_NAME, canonical_name(BERTH_ENVIRONMENT, BERTH_E_X_EXT + i), ext[i], current_time);
+            return BERTH_DISCARD;
+        }
+    }
+    if (current_model(b, 0, current_time) != BERTH_OK) return BERTH_DISCARD;
     /* fmus/_rk4.py substeps(): the tolerance absorbs round-off in the ratio (0.1 / 0.01 = 10.000000000000002). */
     double h_int = b->s.par[BERTH_P_H_INT];
     if (!(isfinite(h_int) && h_int > 0.0)) {
@@ -230,7 +263,7 @@ BerthStatus berth_do_step(BerthInstance *b, double current_time, double step_siz
         }
         long n = q < 1.0 ? 1 : (long)q;
         double h_last = step_size - (double)(n - 1) * h_int;
-        berth_vessel_advance(&b->model, b->s.state, b->s.cmd, n, h_int, h_last, out);
+        berth_vessel_advance(&b->model, b->s.state, b->s.cmd, ext, n, h_int, h_last, out);
     }
     for (int i = 0; i < BERTH_N_STATES; i++) {
         if (!isfinite(out[i])) {
@@ -261,13 +294,9 @@ BerthStatus berth_set_state(BerthInstance *b, const BerthSnapshot *state) {
         berth_log(b, BERTH_ERROR, "%s: set FMU state: NULL state", BERTH_MODEL_NAME);
         return BERTH_ERROR;
     }
-    BerthSnapshot saved = b->s;
     b->s = *state;
+    b->model.valid = 0; /* rebuilt from the restored current at the next step, which refuses an invalid one */
     if (b->s.initialized) {
-        if (make_model(b) != BERTH_OK) {
-            b->s = saved;
-            return BERTH_ERROR;
-        }
         b->s.mode = BERTH_STEPPING;
     } else {
         b->s.mode = state->mode == BERTH_INITIALIZATION ? BERTH_INITIALIZATION : BERTH_INSTANTIATED;

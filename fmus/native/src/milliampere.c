@@ -1,9 +1,10 @@
 /* milliAmpere 3-DOF dynamics in C: the algorithm of fmus/milliampere.py (MilliAmpereModel.advance), with the
  * arithmetic in the same order as the Python so the results are the same doubles.
  *
- * eta_dot = R(psi) nu; M nu_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau = B sat(f)  (thesis 3.2.1-3.2.3, 3.2.9-3.2.10;
- * Pedersen 2019). Each thruster's force vector is scaled to magnitude <= f_max. Parameters: berth_config.h,
- * generated from fmus/data/milliampere.toml.
+ * eta_dot = R(psi) nu; M nu_dot + C(nu_r) nu_r + D(nu_r) nu_r = tau = B sat(f) + tau_ext  (thesis 3.2.1-3.2.3,
+ * 3.2.9-3.2.10; Pedersen 2019). Each thruster's force vector is scaled to magnitude <= f_max; the external
+ * force tau_ext is added after the saturation. Parameters: berth_config.h, generated from
+ * fmus/data/milliampere.toml.
  */
 #include <float.h>
 #include <math.h>
@@ -128,10 +129,11 @@ void berth_vessel_initial_state(const double par[BERTH_N_PARAMETERS], double sta
 }
 
 void berth_vessel_advance(const BerthModel *m, const double state[BERTH_N_STATES], const double cmd[BERTH_N_INPUTS],
-                          long n, double h_int, double h_last, double out[BERTH_N_STATES]) {
+                          const double ext[3], long n, double h_int, double h_last, double out[BERTH_N_STATES]) {
     double x = state[0], y = state[1], psi = state[2], u = state[3], v = state[4], r = state[5];
     double tau[3], k1[6], k2[6], k3[6], k4[6];
     saturated_tau(cmd, tau);
+    berth_add_external(ext, tau); /* tau = B sat(f) + tau_ext */
     for (long i = 0; i < n; i++) {
         double h = i < n - 1 ? h_int : h_last;
         double h2 = 0.5 * h;

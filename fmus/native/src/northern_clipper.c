@@ -1,7 +1,7 @@
 /* Northern Clipper 3-DOF dynamics in C: the algorithm of fmus/northern_clipper.py (NorthernClipperModel.advance)
  * with the arithmetic in the same order as the Python so the results are the same doubles.
  *
- * eta_dot = R(psi) nu; M nu_dot + D nu_r = tau = T(alpha) sat(f)  (thesis 3.2.11-3.2.17). Forces clipped to
+ * eta_dot = R(psi) nu; M nu_dot + D nu_r = tau = T(alpha) sat(f) + tau_ext  (thesis 3.2.11-3.2.17). Forces clipped to
  * [f_min, f_max]; each azimuth angle on its legal arc moves toward its commanded angle at <= alpha_rate_max,
  * evaluated exactly within each RK4 substep. M^-1 and D come from fmus.params (numpy) through berth_config.h.
  */
@@ -43,12 +43,13 @@ static double move_toward(double alpha, double target, double max_change) {
     return py_max(alpha - max_change, target);
 }
 
-/* _tau(): tau = T(alpha) f (3.2.16). */
-static void thrust(double f1, double f2, double f3, double a1, double a2, double tau[3]) {
+/* _tau(): tau = T(alpha) f (3.2.16), plus the external force (advance's thrust_tau). */
+static void thrust(double f1, double f2, double f3, double a1, double a2, const double ext[3], double tau[3]) {
     double c1 = cos(a1), s1 = sin(a1), c2 = cos(a2), s2 = sin(a2);
     tau[0] = c1 * f1 + c2 * f2;
     tau[1] = s1 * f1 + s2 * f2 + f3;
     tau[2] = (LX[0] * s1 - LY[0] * c1) * f1 + (LX[1] * s2 - LY[1] * c2) * f2 + LX[2] * f3;
+    berth_add_external(ext, tau);
 }
 
 static void rhs(const BerthModel *m, double psi, double u, double v, double r, const double tau[3], double k[6]) {
@@ -73,7 +74,7 @@ void berth_vessel_initial_state(const double par[BERTH_N_PARAMETERS], double sta
 }
 
 void berth_vessel_advance(const BerthModel *m, const double state[BERTH_N_STATES], const double cmd[BERTH_N_INPUTS],
-                          long n, double h_int, double h_last, double out[BERTH_N_STATES]) {
+                          const double ext[3], long n, double h_int, double h_last, double out[BERTH_N_STATES]) {
     double x = state[0], y = state[1], psi = state[2], u = state[3], v = state[4], r = state[5];
     /* _forces() */
     double f1 = py_min(py_max(cmd[0], FMIN[0]), FMAX[0]);
@@ -85,7 +86,7 @@ void berth_vessel_advance(const BerthModel *m, const double state[BERTH_N_STATES
     double a2 = legal_angle(state[7], AMIN[1], AMAX[1]);
     const double rate = NC_RATE;
     double tau0[3], tau_mid[3], tau_end[3], k1[6], k2[6], k3[6], k4[6];
-    thrust(f1, f2, f3, a1, a2, tau_end);
+    thrust(f1, f2, f3, a1, a2, ext, tau_end);
     for (long i = 0; i < n; i++) {
         double h = i < n - 1 ? h_int : h_last;
         double h2 = 0.5 * h;
@@ -97,10 +98,10 @@ void berth_vessel_advance(const BerthModel *m, const double state[BERTH_N_STATES
             tau_mid[1] = tau0[1];
             tau_mid[2] = tau0[2];
         } else {
-            thrust(f1, f2, f3, move_toward(a1, t1, rate * h2), move_toward(a2, t2, rate * h2), tau_mid);
+            thrust(f1, f2, f3, move_toward(a1, t1, rate * h2), move_toward(a2, t2, rate * h2), ext, tau_mid);
             a1 = move_toward(a1, t1, rate * h);
             a2 = move_toward(a2, t2, rate * h);
-            thrust(f1, f2, f3, a1, a2, tau_end);
+            thrust(f1, f2, f3, a1, a2, ext, tau_end);
         }
         rhs(m, psi, u, v, r, tau0, k1);
         rhs(m, psi + h2 * k1[2], u + h2 * k1[3], v + h2 * k1[4], r + h2 * k1[5], tau_mid, k2);
