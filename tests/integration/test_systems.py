@@ -308,7 +308,7 @@ def failure_runs(fmu_dir, tmp_path_factory):
     from berth.api import load_scenario, run
 
     base = tmp_path_factory.mktemp("sysruns")
-    text = Path("scenarios/clipper_thruster_failure.toml").read_text().replace("t = 120.0", "t = 20.0")
+    text = Path("scenarios/clipper_thruster_failure.toml").read_text().replace("t = 60.0", "t = 20.0")
     f = base / "failure.toml"
     f.write_text(text)
     assert load_scenario(f).events[0].t == 20.0

@@ -42,13 +42,11 @@ x0, y0, ψ0, u0, v0, r0 after initialization; the native build is true to that d
 initialization mode, the pythonfmu build not at all once x0.. are set.)
 
 **SSP**: libcosimpy reads SSP (``CosimExecution.from_ssp_file``: an ``.ssp`` archive, a folder holding
-``SystemStructure.ssd``, or the ``.ssd`` itself), but libcosim refuses the shipped ``SystemStructure.ssd`` files:
-its SSP loader requires each end of a connection to be a ``<Connector>`` the component declares ("No connector
-named: 'f1' in Component 'thrusters'!"), and the shipped files declare none (clipper_thrusters) or only the
-thrusters' (milliampere_thrusters_wind); Berth does not require declarations (it checks those that are there).
-With the missing connectors declared (written here from the FMUs' model descriptions, nothing else changed),
-libcosim runs the SSD – from the folder, the ``.ssd`` and an ``.ssp`` – bit for bit as its OSP run, parameter
-bindings included, and Berth's run of the shipped ``.ssp`` is bit for bit its run of the OSP file.
+``SystemStructure.ssd``, or the ``.ssd`` itself). Its loader requires each end of a connection to be a
+``<Connector>`` the component declares ("No connector named: 'f1' in Component 'thrusters'!"), so the shipped
+files declare them all (Berth does not require declarations; it checks those that are there). libcosim runs the
+shipped SSD – from the folder, the ``.ssd`` and an ``.ssp`` – bit for bit as its OSP run, parameter bindings
+included, and Berth's run of the shipped ``.ssp`` is bit for bit its run of the OSP file.
 
 libcosimpy reads FMI 1.0/2.0 only; the systems are FMI 2.0.
 """
@@ -327,29 +325,6 @@ SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 
 
-def with_declared_connectors(folder: Path, dest: Path) -> Path:
-    """A copy of the system ``folder`` whose SystemStructure.ssd declares a ``<Connector>`` (kind, Real) for every
-    input and output of each component's FMU it did not declare; nothing else changes. Returns the copy."""
-    shutil.copytree(folder, dest)
-    for prefix, uri in (("ssd", SSD_NS), ("ssc", SSC_NS),
-                        ("ssv", "http://ssp-standard.org/SSP1/SystemStructureParameterValues")):
-        ET.register_namespace(prefix, uri)
-    tree = ET.parse(dest / "SystemStructure.ssd")
-    for comp in tree.getroot().iter(f"{{{SSD_NS}}}Component"):
-        connectors = comp.find(f"{{{SSD_NS}}}Connectors")
-        if connectors is None:
-            connectors = ET.Element(f"{{{SSD_NS}}}Connectors")
-            comp.insert(0, connectors)  # Connectors come first in a Component
-        declared = {c.get("name") for c in connectors}
-        md = fmpy.read_model_description(str(dest / comp.get("source")))
-        for v in md.modelVariables:
-            if v.causality in ("input", "output") and v.name not in declared:
-                c = ET.SubElement(connectors, f"{{{SSD_NS}}}Connector", name=v.name, kind=v.causality)
-                ET.SubElement(c, f"{{{SSC_NS}}}Real")
-    tree.write(dest / "SystemStructure.ssd", xml_declaration=True, encoding="utf-8")
-    return dest
-
-
 def ssp_archive(folder: Path, archive: Path) -> Path:
     with zipfile.ZipFile(archive, "w", zipfile.ZIP_STORED) as z:
         z.write(folder / "SystemStructure.ssd", "SystemStructure.ssd")
@@ -366,25 +341,16 @@ def from_ssp(path: Path) -> CosimExecution:
 
 
 @pytest.mark.parametrize("name", list(SYSTEMS))
-def test_libcosim_refuses_the_shipped_ssd_without_declared_connectors(systems, name):
-    """libcosim's SSP loader needs every connection end declared as a component <Connector>; the shipped .ssd
-    files do not declare them all (Berth does not need them). If this fails because libcosim loads the file,
-    the shipped .ssd files were completed: drop ``with_declared_connectors`` in the test below."""
-    for path in (systems / name, systems / name / "SystemStructure.ssd", systems / f"{name}.ssp"):
-        with pytest.raises(AssertionError, match="No connector named"):
-            from_ssp(path)
-
-
-@pytest.mark.parametrize("name", list(SYSTEMS))
 def test_libcosim_runs_the_ssd_as_its_osp_file(systems, tmp_path, name):
-    """The SSD (with its connectors declared), loaded by libcosim from the folder, the .ssd file and an .ssp
+    """The shipped SSD (it declares every connection end as a component <Connector>, which libcosim's SSP loader
+    requires; Berth checks the declarations that are there), loaded by libcosim from the folder, the .ssd file and an .ssp
     archive, steps bit for bit as libcosim's run of the OspSystemStructure.xml (the parameter bindings reach the
     FMUs as the OSP initial values do); and Berth's run of the shipped .ssp is bit for bit its run of the OSP
     file."""
     vessel, pose, command, n = SYSTEMS[name]
     commands = commands_of(vessel)
     read = {"hull": HULL, "thrusters": commands}
-    folder = with_declared_connectors(systems / name, tmp_path / name)
+    folder = systems / name
     osp = run_libcosim(CosimExecution.from_osp_config_file(str(systems / name / "OspSystemStructure.xml")),
                        commands, pose, command, n, read)
     archive = ssp_archive(folder, tmp_path / f"{name}.ssp")
