@@ -58,6 +58,14 @@ class _Columns:
         self.rows.append(np.asarray(row, dtype=float))
 
 
+FALLBACK_STATUSES = ("hold", "no_path", "error")
+
+
+def is_fallback_hold(plan: Plan) -> bool:
+    """``plan`` is the planner's stop-and-hold fallback (no feasible plan), not a trajectory to replay."""
+    return (plan.stats or {}).get("fallback") == "hold" or plan.status in FALLBACK_STATUSES
+
+
 class ControllerLoop:
     """The controller's reaction to states; separated from the process so tests can drive it directly."""
 
@@ -93,6 +101,11 @@ class ControllerLoop:
         self.reference = None if self.planned else PoseReference(sc.dock.pose)
         self.plan: Plan | None = None
         self.plans_applied = 0
+        self.holding = False
+        """Open loop on a fallback plan (a failed solve): the DP controller brakes and holds the plan's pose instead
+        of replaying zero thrust, which would leave the vessel coasting (issue 14); the next successful plan is
+        replayed again."""
+        self.fallback_holds = 0
         self._alpha0: np.ndarray | None = None
         # commands that keep their last value when a replayed plan has run out (azimuth angles)
         self._held = [i for i, n in enumerate(params.commands) if n.startswith("alpha")] if self.inputs == "thrusters" else []
@@ -130,7 +143,15 @@ class ControllerLoop:
         self.plan = plan
         self.plans_applied += 1
         self._alpha0 = None  # the azimuth angles when this plan starts, from the next state
-        if not self.open_loop:
+        was = self.holding
+        self.holding = self.open_loop and is_fallback_hold(plan)
+        if self.holding and not was:
+            self.fallback_holds += 1
+            _log.warning("open loop: plan %d is a fallback (%s): the DP controller brakes and holds the pose",
+                         plan.plan_id, plan.status)
+        elif was and not self.holding:
+            _log.info("open loop: plan %d succeeded: replaying its thrust again", plan.plan_id)
+        if not self.open_loop or self.holding:
             self.reference = TrajectoryReference.from_arrays(plan.times, plan.eta, plan.nu, tau_ff=plan.tau)
 
     def _replay(self, t: float) -> tuple[dict[str, float], tuple[float, float, float]]:
@@ -203,7 +224,7 @@ class ControllerLoop:
             self._sync_actuators(st)
         if self.reference is None:
             self.reference = PoseReference(st.eta)  # no plan yet: hold where we are
-        if self.open_loop:
+        if self.open_loop and not self.holding:
             if self._alpha0 is None and self._held:
                 alpha = [st.extras.get(f"{self.params.commands[i]}_actual") for i in self._held]
                 self._alpha0 = np.asarray(alpha, dtype=float) if None not in alpha else None
