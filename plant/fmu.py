@@ -7,8 +7,8 @@ nowhere else. The FMI version's own call sequence sits behind a small backend pe
 | FMI | instantiate | parameters | initialization | values |
 |---|---|---|---|---|
 | 1.0 | ``fmiInstantiateSlave`` | after instantiation | ``fmiInitializeSlave`` | ``fmiSet/GetReal`` |
-| 2.0 | ``fmi2Instantiate`` | in initialization mode | ``setupExperiment``, enter/exit initialization | ``fmi2Set/GetReal`` |
-| 3.0 | ``fmi3InstantiateCoSimulation`` | in initialization mode | enter/exit initialization | ``fmi3Set/GetFloat64`` |
+| 2.0 | ``fmi2Instantiate`` | after ``setupExperiment``, before initialization mode | enter/exit initialization | ``fmi2Set/GetReal`` |
+| 3.0 | ``fmi3InstantiateCoSimulation`` | before initialization mode | enter/exit initialization | ``fmi3Set/GetFloat64`` |
 
 Every FMI call goes through ``FmuPlant._call``, which turns a failing status into a ``PlantError`` naming
 the FMU, the function, the sim time, the status and the FMU's own last log messages. A model-exchange-only
@@ -122,7 +122,16 @@ class _Backend:
         """Load the shared library and its FMI functions (fmpy's FMU object)."""
 
     def instantiate(self, logging_on: bool = False) -> None: ...
-    def start(self, start_time: float, parameters: list[tuple[int, float]]) -> None: ...
+    def enter(self, start_time: float, parameters: list[tuple[int, float]]) -> None:
+        """Into initialization mode with the start values set (FMI 1.0: initialized outright)."""
+
+    def exit(self) -> None:
+        """Out of initialization mode (FMI 1.0: nothing to do)."""
+
+    def start(self, start_time: float, parameters: list[tuple[int, float]]) -> None:
+        self.enter(start_time, parameters)
+        self.exit()
+
     def set(self, vrs: list[int], values: list[float]) -> None: ...
     def get(self, vrs: list[int]) -> list[float]: ...
     def step(self, t: float, h: float) -> None: ...
@@ -223,7 +232,7 @@ class _Fmi1(_RealBackend):
         if not self.fmu.component:
             raise FMICallException(function="fmiInstantiateSlave", status=3)
 
-    def start(self, start_time, parameters):
+    def enter(self, start_time, parameters):
         if parameters:
             self.fmu.setReal([vr for vr, _ in parameters], [v for _, v in parameters])
         self.fmu.initialize(tStart=start_time)
@@ -242,11 +251,16 @@ class _Fmi2(_RealBackend):
         self._callbacks = _callbacks(fmi2, step_finished=False, log=self.log)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
 
-    def start(self, start_time, parameters):
+    def enter(self, start_time, parameters):
+        # start values before initialization mode, as fmpy's simulate_fmu and libcosim set them (FMI 2.0 allows
+        # it for variables with initial exact or approx): an FMU that computes its initial outputs on entering
+        # initialization mode then reports them from the start values given
         self.fmu.setupExperiment(None, start_time)
-        self.fmu.enterInitializationMode()
         if parameters:
             self.fmu.setReal([vr for vr, _ in parameters], [v for _, v in parameters])
+        self.fmu.enterInitializationMode()
+
+    def exit(self):
         self.fmu.exitInitializationMode()
 
 
@@ -268,10 +282,12 @@ class _Fmi3(_Backend):
     def instantiate(self, logging_on: bool = False) -> None:
         self.fmu.instantiate(loggingOn=logging_on, logMessage=lambda env, status, cat, msg: self.log(status, cat, msg))
 
-    def start(self, start_time, parameters):
-        self.fmu.enterInitializationMode(startTime=start_time)
-        if parameters:
+    def enter(self, start_time, parameters):
+        if parameters:  # in the Instantiated state, as for FMI 2.0
             self.fmu.setFloat64([vr for vr, _ in parameters], [v for _, v in parameters])
+        self.fmu.enterInitializationMode(startTime=start_time)
+
+    def exit(self):
         self.fmu.exitInitializationMode()
 
     def set(self, vrs, values):
@@ -465,6 +481,21 @@ class FmuInstance:
             self._call("start", start_time, items)
         except PlantError as exc:
             raise PlantConfigError(f"{exc} (while initializing)") from None
+
+    def enter(self, start_time: float, items: list[tuple[int, float]]) -> None:
+        """Into initialization mode with the start values ``items`` set (``start`` = ``enter`` + ``exit``; a
+        system of FMUs exchanges connected values in between)."""
+        self.t = start_time
+        try:
+            self._call("enter", start_time, items)
+        except PlantError as exc:
+            raise PlantConfigError(f"{exc} (while initializing)") from None
+
+    def exit(self) -> None:
+        try:
+            self._call("exit")
+        except PlantError as exc:
+            raise PlantConfigError(f"{exc} (while leaving initialization)") from None
 
     def bind(self, in_vrs: list[int], out_vrs: list[int]) -> None:
         """The per-step inputs and outputs (``set_bound``, ``get_bound``)."""

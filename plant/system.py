@@ -23,7 +23,9 @@ every ``m`` steps with step m·h (OSP ``stepSize`` / ``step_multiples``). At ste
 - ``gauss-seidel``: the components step one after the other in ``order`` (default: the file's order), each with
   the newest outputs of those before it (at t + h), so a chain in that order has no delay.
 
-Before stepping, each component's inputs are written in one call: connected values (``value * factor + offset``,
+At initialization, connected values are exchanged in initialization mode (one round per component, each reading
+every output and setting every connected input), as libcosim does, so a component's first step sees the others'
+initial outputs. Before stepping, each component's inputs are written in one call: connected values (``value * factor + offset``,
 then a unit conversion where both ends declare units of the same dimension that differ, unless the connection
 has a transformation or ``suppressUnitConversion``), the run's commands for the inputs mapped to command roles,
 and any scenario event's override (``plant.events``). After its step every output is read once and checked to be
@@ -844,7 +846,18 @@ class SystemPlant:
         for c in self.comps:
             c.inst.open(self._unzip / c.name)
             c.inst.bind(c.in_vrs, c.out_vrs)
-            c.inst.start(start_time, list(by_comp[c.name].items()))
+            c.inst.enter(start_time, list(by_comp[c.name].items()))
+        # connected values through initialization, as libcosim does: one round per component (enough for a chain
+        # through all of them), each reading every output and setting every connected input
+        if self.structure.connections:
+            for _ in range(len(self.comps)):
+                for c in self.comps:
+                    self._cache[c.out0:c.out0 + len(c.out_vrs)] = c.inst.get_bound()
+                for c in self.comps:
+                    if c.n_conn:
+                        c.inst.set(c.in_vrs[:c.n_conn], self._inputs_of(c)[:c.n_conn])
+        for c in self.comps:
+            c.inst.exit()
         self._k = int(round(start_time / self.h))
         for c in self.comps:
             self._read(c)

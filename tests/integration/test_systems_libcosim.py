@@ -19,23 +19,17 @@ are the outputs after step k-1 (libcosim transfers them after each step, Berth r
 it), so a connection delays by one step in both, and the override manipulator's commands reach the thrusters in
 the step they are set for, as ``set_inputs`` does.
 
-**Initial values through connections** (``test_initial_values_through_connections``): the one thing libcosim does
-that Berth does not. Before step 0 libcosim's fixed-step algorithm (``initialize``) runs N rounds (N = the number
-of FMUs and functions) of set inputs / get outputs in initialization mode, each followed by a transfer of every
-output to the inputs it is connected to, then leaves initialization mode and transfers once more; Berth
-initialises each FMU on its own, its connected inputs at their start values, and first passes values in step 0.
-Where an FMU computes an output in initialization mode from a connected input whose start value differs from
-the value its source reports in initialization mode, that output, and so the inputs it feeds in step 0, differ.
-In the milliAmpere system the Environment's wind load (``X_wind``, ``Y_wind``, ``N_wind``, which depend on the
-connected hull ``psi``, ``u``, ``v``) reaches ``hull.X_ext..N_ext`` in step 0:
-
-- with the shipped (native, compiled C) hull the two agree, because that FMU reports its outputs' start values
-  (x = y = ψ = 0) in initialization mode and its initial state only after ``fmi2ExitInitializationMode``: libcosim
-  propagates ψ = 0, the Environment computes the wind for heading 0, as in Berth;
-- with the pythonfmu hull (what ``build_systems`` uses where gcc builds no native FMU), which reports x0, y0, ψ0 as
-  soon as they are set, libcosim propagates ψ0 = 0.6 and the hull gets, in step 0, the wind at its true heading
-  (X, Y, N = -12.75 N, 18.69 N, 19.28 N·m), Berth the wind at heading 0 (-15.45 N, 0, 0); the hulls then stay
-  apart (up to 3.8e-2 m in x over 70 s). With ψ0 = 0 the two agree to 1e-9 with that hull too.
+**Initial values through connections** (``test_initial_values_through_connections``): before step 0 libcosim's
+fixed-step algorithm runs N rounds (N = the number of FMUs and functions) of set inputs / get outputs in
+initialization mode, each followed by a transfer of every output to the inputs it is connected to, then leaves
+initialization mode and transfers once more; Berth does the same (one round per component). It matters where an
+FMU computes an output in initialization mode from a connected input: in the milliAmpere system the Environment's
+wind load (from the connected hull ``psi``, ``u``, ``v``) reaches ``hull.X_ext..N_ext`` in step 0. The pythonfmu
+hull (what ``build_systems`` uses where gcc builds no native FMU) reports x0, y0, ψ0 as soon as they are set, so
+both masters hand the hull the wind at its true heading in step 0; the native hull reports its outputs' start
+values (ψ = 0) until it leaves initialization mode, so both hand it the wind at heading 0. Either way they agree.
+Before Berth exchanged values at initialization, the pythonfmu-hull system differed from libcosim in step 0
+((-15.45, 0, 0) N against (-12.75, 18.69, 19.28)) and the hulls stayed 3.8e-2 m apart.
 
 (Both hull builds declare x, y, ψ, u, v, r ``initial="exact"`` with start 0 and no InitialUnknowns, yet report
 x0, y0, ψ0, u0, v0, r0 after initialization; the native build is true to that declaration only until it leaves
@@ -211,10 +205,6 @@ def test_berth_jacobi_master_agrees_with_libcosim(systems, name):
     commands = commands_of(vessel)
     folder = systems / name
     osp = folder / "OspSystemStructure.xml"
-    if name == "milliampere_thrusters_wind" and not native_hull(folder):
-        pytest.xfail("the system holds the pythonfmu hull (no native build): libcosim's initial-value "
-                     "propagation hands it the wind at ψ0 in step 0, Berth the wind at ψ = 0 "
-                     "(test_initial_values_through_connections)")
     thrust = tuple(f"thrusters.{c}" for c in commands)
     lc = run_libcosim(CosimExecution.from_osp_config_file(str(osp)), commands, pose, command, n,
                       {"hull": HULL + commands, "thrusters": commands})
@@ -275,18 +265,16 @@ def pythonfmu_hull_system(fmu_dir, tmp_path_factory) -> Path:
 
 
 def test_initial_values_through_connections(systems, pythonfmu_hull_system):
-    """libcosim's initialization propagates the hull's initial heading ψ0 through hull.psi -> env.psi into the
-    wind load the hull gets in step 0, when the hull reports ψ0 in initialization mode (pythonfmu build); Berth
-    gives every component's connected inputs their start values at initialization (env.psi = 0), so its hull gets
-    the wind at heading 0 in step 0. The two runs then differ for good. With the native hull (it reports its
-    outputs' start values, 0, in initialization mode) libcosim too propagates ψ = 0 and they agree; with ψ0 = 0
-    they agree with either hull."""
+    """Berth exchanges connected values in initialization mode as libcosim does: with the pythonfmu hull, which
+    reports its initial heading ψ0 already in initialization mode, ψ0 reaches the Environment through hull.psi ->
+    env.psi before step 0, so the wind the hull gets in step 0 is the wind at ψ0 in both masters, and the runs agree
+    from step 0 (before Berth did this, its hull got the wind at ψ = 0 in step 0: (-15.45, 0, 0) N against
+    libcosim's (-12.75, 18.69, 19.28), and the trajectories stayed 3.8e-2 m apart)."""
     name = "milliampere_thrusters_wind"
     vessel, pose, command, n = SYSTEMS[name]
     commands = commands_of(vessel)
     env_wind = tuple(f"env.{w}" for w in WIND)
     read = {"hull": HULL + EXT, "env": ("psi",) + WIND}
-    at_psi0 = {}
     for label, osp in (("pythonfmu", pythonfmu_hull_system), ("native", systems / name / "OspSystemStructure.xml")):
         if label == "native" and not native_hull(osp.parent):
             continue
@@ -294,29 +282,11 @@ def test_initial_values_through_connections(systems, pythonfmu_hull_system):
         eta_nu, wind, initial = run_berth(osp, commands, pose, command, n, env_wind)
         berth_step0 = np.array([initial[w] for w in env_wind])  # what Berth's hull gets in step 0
         lc_step0 = lc["hull"][0, 6:]  # what libcosim's hull got in step 0 (its inputs, read after the step)
-        wind_at_psi0 = lc["env"][0, 1:]  # the Environment's wind after step 0: from env.psi = ψ0 (and u = v = 0)
-        assert lc["env"][0, 0] == pose[2]
-        assert np.array_equal(wind[0], wind_at_psi0)  # the same in Berth: its step 0 gave the env ψ0 too
-        assert berth_step0[1] == pytest.approx(0.0, abs=1e-12)  # wind from ahead at heading 0: no sway force
-        assert abs(wind_at_psi0[1]) > 1.0  # at ψ0 = 0.6 it has one
-        at_psi0[label] = (lc, eta_nu, lc_step0, berth_step0, wind_at_psi0)
-
-    lc, eta_nu, lc_step0, berth_step0, wind_at_psi0 = at_psi0["pythonfmu"]
-    assert np.array_equal(lc_step0, wind_at_psi0), "libcosim: the hull's step-0 wind is not the wind at ψ0"
-    assert worst(lc_step0, berth_step0) > 1.0  # measured: (-12.75, 18.69, 19.28) vs (-15.45, 0, 0)
-    apart = worst(lc["hull"][:, :6], eta_nu)
-    assert 1e-3 < apart < 1.0, apart  # measured 3.8e-2 (x)
-    if "native" in at_psi0:
-        lc, eta_nu, lc_step0, berth_step0, _ = at_psi0["native"]
-        assert np.array_equal(lc_step0, berth_step0), "libcosim: the native hull's step-0 wind is not at ψ = 0"
-        assert worst(lc["hull"][:, :6], eta_nu) <= TOLERANCE
-
-    # with ψ0 = 0 the propagated heading is the start value: the pythonfmu hull agrees from step 0
-    level = (pose[0], pose[1], 0.0)
-    lc = run_libcosim(CosimExecution.from_osp_config_file(str(pythonfmu_hull_system)), commands, level, command,
-                      n, read)
-    eta_nu, _, _ = run_berth(pythonfmu_hull_system, commands, level, command, n, env_wind)
-    assert worst(lc["hull"][:, :6], eta_nu) <= TOLERANCE, first_difference(lc["hull"][:, :6], eta_nu, HULL)
+        assert np.array_equal(lc_step0, berth_step0), f"{label}: step-0 wind {berth_step0} vs libcosim {lc_step0}"
+        if label == "pythonfmu":
+            assert abs(berth_step0[1]) > 1.0  # the wind at ψ0 = 0.6 has a sway force; at ψ = 0 it has none
+        d = worst(lc["hull"][:, :6], eta_nu)
+        assert d <= TOLERANCE, f"{label}: {d:.3e}; first: {first_difference(lc['hull'][:, :6], eta_nu, HULL)}"
 
 
 # -- 3. The SSP form in libcosim --------------------------------------------------------------------------------
