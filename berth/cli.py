@@ -19,6 +19,7 @@ COMMANDS = {
     "sensor": ("sensor.__main__", "the obstacle sensor participant (hidden and moving obstacles)"),
     "plant": ("plant.__main__", "the plant participant (steps the plant FMU in its own process)"),
     "build-fmus": ("fmus.build", "build the vessel FMUs into build/fmus"),
+    "bench": ("berth.bench.__main__", "planning methods side by side on seeded harbors (run, report, harbors)"),
 }
 
 
