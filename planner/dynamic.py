@@ -1,6 +1,6 @@
 """Moving obstacles in the planning methods (issue 6; thesis 4.3): prediction, conflict check, two policies.
 
-The planner knows a moving obstacle as the sensor last saw it (``methods.Obstacle``: its polygon at time
+The planner knows a moving obstacle as the sensor last saw it (``world.Obstacle``: its polygon at time
 ``t`` and its velocity) and predicts it at constant velocity from there (``predict``). A plan *conflicts* with
 it when the planned hull comes within a clearance of the predicted polygon at the SAME time (``crosses_plan``,
 sampled every ``sample_s`` along the plan). Only obstacles within sensor range of the vessel's CO count: the
@@ -21,27 +21,27 @@ keep moving obstacles out of their decomposition or road map and hand every plan
   vessel): then that solve takes the predicted ellipses as under ``predict`` and the vessel plans around the
   obstacle in time (an ``evade`` event; ``evasions`` in the summary). So the OCPs carry the moving-ellipse
   piece under ``wait`` too, padded (inactive) otherwise.
-- ``PredictPolicy`` (beyond the thesis). The obstacles in range enter the OCP as ``ocp.MovingEllipseConstraint``:
-  at boundary k the hull vertices stay outside the obstacle's ellipse centred where the obstacle will be at
-  t0 + k h, so the plan passes behind or ahead of it, or slows down, whichever costs least. ``wants_replan``
-  asks for a plan when an obstacle comes into range or the prediction now conflicts with the plan (the
-  obstacle turned: a patrol reversing), at half the clearance, as the planned hull keeps the full clearance
-  only at the boundaries. A guess that runs into a predicted ellipse (the shifted plan, when the obstacle
-  first appears) can end "infeasible"; the methods then solve again from rest at the current pose. If that
-  fails too and the plan being tracked meets the obstacle, the policy holds (``fallback_holds``).
+- ``PredictPolicy`` (beyond the thesis). The obstacles in range enter the OCP as
+  ``ocp.problem.MovingEllipseConstraint``: at boundary k the hull vertices stay outside the obstacle's ellipse
+  centred where the obstacle will be at t0 + k h, so the plan passes behind or ahead of it, or slows down,
+  whichever costs least. ``wants_replan`` asks for a plan when an obstacle comes into range or the prediction now
+  conflicts with the plan (the obstacle turned: a patrol reversing), at half the clearance, as the planned hull
+  keeps the full clearance only at the boundaries. A guess that runs into a predicted ellipse (the shifted plan,
+  when the obstacle first appears) can end "infeasible"; the methods then solve again from rest at the current
+  pose. If that fails too and the plan being tracked meets the obstacle, the policy holds (``fallback_holds``).
 
 Measured (tests/unit/test_dynamic.py, milliAmpere, a 3 m boat crossing the route at 1 m/s): stop-and-wait
 stops for 6 s and docks at 225.8 s; predict passes behind it without dropping below 0.5 m/s and docks at
 194.8 s (methods A and B alike; 1.5 m least distance between hull and boat, 2.6 m waiting).
 
-Predicted ellipse (``moving_ellipse``). ``method_b.fit_ellipse(polygon, clearance_m)`` encloses every point
-within the clearance of the obstacle, then grows by the chord bound of ``warmstart.chord_factor`` twice: for
-the longest chord between constrained hull points (an edge may pass over the ellipse between them) and for
+Predicted ellipse (``moving_ellipse``). ``geometry.ellipses.fit_ellipse(polygon, clearance_m)`` encloses every
+point within the clearance of the obstacle, then grows by the chord bound of ``geometry.ellipses.chord_factor``
+twice: for the longest chord between constrained hull points (an edge may pass over the ellipse between them) and for
 the sweep between boundaries, the distance the obstacle moves relative to the hull in one interval,
 h (|v_obstacle| + v_vessel), v_vessel the largest of ``vessel_speed_m_s``, the current speed and the last
 plan's top speed. The constrained points are the hull vertices plus points on the long edges
-(``warmstart.hull_points``, sized as method B sizes them for the smallest moving obstacle of the scenario):
-for the milliAmpere's 5 m sides and a 3 m boat that brings the chord growth from 22 % to 3 %. Where the
+(``geometry.ellipses.hull_points``, sized as method B sizes them for the smallest moving obstacle of the
+scenario): for the milliAmpere's 5 m sides and a 3 m boat that brings the chord growth from 22 % to 3 %. Where the
 current hull already lies inside the ellipse (the obstacle came close), it is shrunk for that solve just
 enough to admit it, as method B does for static ellipses; otherwise node 1 would be infeasible.
 """
@@ -55,12 +55,13 @@ from typing import Any, NamedTuple
 import numpy as np
 import shapely
 
+from .base import PlanOutcome
 from .errors import PlannerConfigError
-from .geometry import hull_at_pose
-from .method_b import fit_ellipse
-from .methods import Obstacle, PlanOutcome, World
-from .ocp import MovingEllipse, MovingEllipseConstraint, OCPResult, hold_plan
-from .warmstart import HullPointMovingEllipseConstraint, _splits_for, _world_points, chord_factor, hull_points
+from .geometry.ellipses import _splits_for, _world_points, chord_factor, fit_ellipse, hull_points
+from .geometry.polygons import hull_at_pose
+from .ocp.hull_points import HullPointMovingEllipseConstraint
+from .ocp.problem import MovingEllipse, MovingEllipseConstraint, OCPResult, hold_plan
+from .world import Obstacle, World
 
 __all__ = ["POLICIES", "DynamicSettings", "Conflict", "is_moving", "predict", "crosses_plan", "distance_to",
            "moving_ellipse", "DynamicPolicy", "WaitPolicy", "PredictPolicy", "make_policy", "policy_from_scenario"]

@@ -22,9 +22,11 @@ from messages.participant import Participant, ParticipantArgs, serve
 from messages.recording import ENTITY
 from messages.types import Obstacles, Plan, PlanAck, VesselState
 
-from .methods import Obstacle, PlanOutcome, World, make_method, state_vector
-from .models import planning_model
-from .ocp import OCPResult
+from .base import PlanOutcome
+from .ocp.models import planning_model
+from .ocp.problem import OCPResult
+from .registry import make_method
+from .world import Obstacle, World, state_vector
 
 __all__ = ["PlannerLoop", "main", "plan_message"]
 

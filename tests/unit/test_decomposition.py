@@ -1,4 +1,4 @@
-"""planner.decomposition: the tangential decomposition of method A (thesis 3.2.3, eq. 3.2.18, Algorithm 2)."""
+"""planner.method_a.decomposition: the tangential decomposition of method A (thesis 3.2.3, eq. 3.2.18, Algorithm 2)."""
 from __future__ import annotations
 
 import math
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from shapely.geometry import Polygon
 
-from planner.decomposition import Decomposition, coverage, decompose, verify_region
-from planner.geometry import GeometryError, is_convex, points_in_halfspaces, rotation, signed_area
+from planner.geometry.polygons import GeometryError, is_convex, points_in_halfspaces, rotation, signed_area
+from planner.method_a.decomposition import Decomposition, coverage, decompose, verify_region
 
 
 def square(cx, cy, side, angle=0.0):

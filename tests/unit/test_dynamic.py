@@ -1,4 +1,4 @@
-"""planner.dynamic and ocp.MovingEllipseConstraint: moving obstacles (issue 6), offline (no processes).
+"""planner.dynamic and ocp.problem.MovingEllipseConstraint: moving obstacles (issue 6), offline (no processes).
 
 Prediction on sim time against the scenario's ground truth, the same-time conflict check, the stop-and-wait
 policy step by step, the time-varying ellipse constraint on a small OCP (checked independently of the
@@ -25,13 +25,16 @@ from messages.world import obstacle_polygon_at, obstacle_velocity_at
 from planner.dynamic import (Conflict, DynamicSettings, PredictPolicy, WaitPolicy, crosses_plan, is_moving,
                              make_policy, moving_ellipse, predict)
 from planner.errors import PlannerConfigError
-from planner.method_b import fit_ellipse
-from planner.methods import Obstacle, PlanOutcome, World, make_method
-from planner.models import planning_model
-from planner.ocp import (DockingOCP, HalfSpaceConstraint, MovingEllipse, MovingEllipseConstraint, OCPSettings,
-                         hold_plan)
-from planner.switched import MethodA
-from planner.warmstart import HullPointMovingEllipseConstraint, MethodB
+from planner.base import PlanOutcome
+from planner.geometry.ellipses import fit_ellipse
+from planner.method_a.method import MethodA
+from planner.method_b.method import MethodB
+from planner.ocp.hull_points import HullPointMovingEllipseConstraint
+from planner.ocp.models import planning_model
+from planner.ocp.problem import (DockingOCP, HalfSpaceConstraint, MovingEllipse, MovingEllipseConstraint, OCPSettings,
+                                 hold_plan)
+from planner.registry import make_method
+from planner.world import Obstacle, World
 
 
 def square(cx: float, cy: float, side: float) -> list[list[float]]:

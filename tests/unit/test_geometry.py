@@ -1,4 +1,4 @@
-"""planner.geometry: polygon helpers, hull placement, hull fit and signed clearance."""
+"""planner.geometry.polygons: polygon helpers, hull placement, hull fit and signed clearance."""
 from __future__ import annotations
 
 import math
@@ -11,7 +11,7 @@ from shapely.geometry import MultiPolygon, Polygon, box
 
 from fmus.params import load_vessel
 from planner.errors import PlannerError
-from planner.geometry import (
+from planner.geometry.polygons import (
     Clearance,
     GeometryError,
     as_polygon,

@@ -1,4 +1,4 @@
-"""planner.method_a: region graph, eq. 3.2.19 weights, A* route, waypoints and the switching rule (thesis 3.2.7)."""
+"""planner.method_a.route: region graph, eq. 3.2.19 weights, A* route, waypoints, the switching rule (thesis 3.2.7)."""
 from __future__ import annotations
 
 import itertools
@@ -9,9 +9,10 @@ import pytest
 from shapely.geometry import Polygon
 
 from fmus.params import load_vessel
-from planner.decomposition import decompose
-from planner.geometry import GeometryError, hull_at_pose, hull_fit_headings, points_in_halfspaces, rotation
-from planner.method_a import (
+from planner.geometry.polygons import GeometryError, hull_at_pose, hull_fit_headings, points_in_halfspaces, rotation
+from planner.geometry.search import astar
+from planner.method_a.decomposition import decompose
+from planner.method_a.route import (
     PathCost,
     RegionPlan,
     active_waypoint,
@@ -19,7 +20,6 @@ from planner.method_a import (
     plan_region_path,
     region_overlaps,
 )
-from planner.search import astar
 
 MILLIAMPERE = load_vessel("milliampere").hull
 CLIPPER = load_vessel("northern_clipper").hull

@@ -1,4 +1,5 @@
-"""Method B: plan_roadmap, straight-line initial guess, ellipse constraints, convex spatial set (planner.method_b)."""
+"""Method B: plan_roadmap, straight-line initial guess, ellipse constraints, convex spatial set
+(planner.method_b.route, planner.geometry.ellipses)."""
 from __future__ import annotations
 
 import math
@@ -11,15 +12,8 @@ from shapely.geometry import LineString, Point, Polygon, box
 
 from fmus.params import load_vessel
 from planner.errors import PlanInfeasible, PlannerConfigError
-from planner.method_b import (
-    Ellipse,
-    RoadmapPlan,
-    ellipse_constraint_value,
-    fit_ellipse,
-    initial_guess,
-    largest_convex_free_set,
-    plan_roadmap,
-)
+from planner.geometry.ellipses import Ellipse, ellipse_constraint_value, fit_ellipse
+from planner.method_b.route import RoadmapPlan, initial_guess, largest_convex_free_set, plan_roadmap
 
 MILLIAMPERE_HULL = np.array([[2.5, -1.4], [2.5, 1.4], [-2.5, 1.4], [-2.5, -1.4]])
 

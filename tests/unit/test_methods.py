@@ -6,8 +6,8 @@ import pytest
 from shapely.geometry import Point, Polygon
 
 from planner.errors import PlannerConfigError
-from planner.geometry import is_convex
-from planner.methods import obstacle_free_convex_set
+from planner.direct import obstacle_free_convex_set
+from planner.geometry.polygons import is_convex
 
 
 def square(cx, cy, a=5.0, angle=0.0):

@@ -1,4 +1,4 @@
-"""CasADi planning models (planner.models) against hand-written numpy versions of the thesis equations and
+"""CasADi planning models (planner.ocp.models) against hand-written numpy versions of the thesis equations and
 against the plant models in fmus/."""
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from fmus.params import load_vessel
 from planner.errors import PlannerConfigError, PlannerError
-from planner.models import MilliAmpereModel, NorthernClipperModel, planning_model, rotation_3dof
+from planner.ocp.models import MilliAmpereModel, NorthernClipperModel, planning_model, rotation_3dof
 
 RNG = np.random.default_rng(20261213)
 

@@ -1,6 +1,6 @@
-"""The docking OCP builder (planner.ocp): objective pieces, geometry, solves, parameters, failures, warm starts.
+"""The docking OCP builder (planner.ocp.problem): objective pieces, geometry, solves, parameters, failures, warm starts.
 
-Timing is never asserted here; ``python -m planner.bench_ocp`` measures it.
+Timing is never asserted here; ``python -m benchmarks.bench_ocp`` measures it.
 """
 from __future__ import annotations
 
@@ -11,8 +11,8 @@ import pytest
 import shapely
 
 from planner.errors import PlannerConfigError, PlannerError
-from planner.models import MilliAmpereModel, NorthernClipperModel
-from planner.ocp import (
+from planner.ocp.models import MilliAmpereModel, NorthernClipperModel
+from planner.ocp.problem import (
     DockingOCP,
     Ellipse,
     InitialGuess,
@@ -387,7 +387,7 @@ def test_northern_clipper_converges_within_limits():
 
 # ---------------------------------------------------------------------------------------------- parameter packing
 def test_halfspace_packing_pads_and_applies_margin():
-    from planner.ocp import HalfSpaceConstraint
+    from planner.ocp.problem import HalfSpaceConstraint
 
     c = HalfSpaceConstraint(max_rows=6, margin=0.5)
     p = c.pack(BOX)
@@ -401,7 +401,7 @@ def test_halfspace_packing_pads_and_applies_margin():
 def test_ellipse_packing_accepts_all_forms():
     from types import SimpleNamespace
 
-    from planner.ocp import EllipseConstraint
+    from planner.ocp.problem import EllipseConstraint
 
     c = EllipseConstraint(max_count=3)
     roadmap_style = SimpleNamespace(center=np.array([5.0, 6.0]), semi_axes=np.array([3.0, 2.0]), angle=0.4)

@@ -5,8 +5,8 @@ import numpy as np
 
 from messages.codec import decode, encode
 from messages.types import Plan
-from planner.models import planning_model
-from planner.ocp import hold_plan
+from planner.ocp.models import planning_model
+from planner.ocp.problem import hold_plan
 from planner.process import plan_message
 
 

@@ -1,4 +1,4 @@
-"""Method B's road map: CDT coverage, medial-axis graph, hull-aware waypoint reduction (planner.roadmap)."""
+"""Method B's road map: CDT coverage, medial-axis graph, hull-aware waypoint reduction (planner.method_b.roadmap)."""
 from __future__ import annotations
 
 import math
@@ -11,18 +11,16 @@ from shapely.geometry import LineString, Point, Polygon, box
 
 from fmus.params import load_vessel
 from planner.errors import PlannerConfigError
-from planner.method_b import plan_roadmap
-from planner.roadmap import (
+from planner.geometry.polygons import coerce_polygon, free_space_polygon, hull_half_width
+from planner.method_b.roadmap import (
     SegmentChecker,
-    coerce_polygon,
-    free_space_polygon,
-    hull_half_width,
     medial_axis,
     reduce_waypoints,
     route,
     triangle_quality,
     triangulate,
 )
+from planner.method_b.route import plan_roadmap
 
 MILLIAMPERE_HULL = np.array([[2.5, -1.4], [2.5, 1.4], [-2.5, 1.4], [-2.5, -1.4]])
 CLIPPER_HULL = np.array([[38.1, 0.0], [28.0, 9.0], [-38.1, 9.0], [-38.1, -9.0], [28.0, -9.0]])

@@ -1,4 +1,4 @@
-"""planner.switched: method A's switched OCP, offline (no processes): closed loop with the DP controller on the
+"""planner.method_a.method: method A's switched OCP, offline (no processes): closed loop with the DP controller on the
 milliAmpere simulation model, open-loop segments on the Northern Clipper, no path, map changes, recording."""
 from __future__ import annotations
 
@@ -16,11 +16,12 @@ from fmus.milliampere import MilliAmpereModel as MilliAmperePlant
 from fmus.northern_clipper import NorthernClipperModel as ClipperPlant
 from fmus.params import load_vessel
 from messages.scenario import load_scenario
-from planner.geometry import Clearance, hull_at_pose, points_in_halfspaces
-from planner.methods import Obstacle, World, make_method
-from planner.models import planning_model
-from planner.ocp import OCPSettings
-from planner.switched import MethodA, MethodASettings, default_margin, waypoint_goals
+from planner.geometry.polygons import Clearance, hull_at_pose, points_in_halfspaces
+from planner.method_a.method import MethodA, MethodASettings, default_margin, waypoint_goals
+from planner.ocp.models import planning_model
+from planner.ocp.problem import OCPSettings
+from planner.registry import make_method
+from planner.world import Obstacle, World
 
 SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 MILLI = SCENARIOS / "milliampere_obstacles_closed_loop.toml"
@@ -303,7 +304,7 @@ def test_goal_heading_turns_to_one_that_fits():
     switching rule can fire there."""
     from types import SimpleNamespace
 
-    from planner.geometry import halfspaces
+    from planner.geometry.polygons import halfspaces
 
     verts = np.array([[20.0, 0.0], [24.0, 0.0], [24.0, 9.0], [20.0, 9.0]])
     A, b = halfspaces(verts)

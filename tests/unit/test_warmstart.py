@@ -1,4 +1,4 @@
-"""Method B as a planning method (planner/warmstart.py), offline: no processes, no Zenoh.
+"""Method B as a planning method (planner/method_b/method.py), offline: no processes, no Zenoh.
 
 The closed-loop test runs the real pieces in plain Python: the milliAmpere simulation model (numpy RK4) as the
 plant, the DP controller tracking each plan at 10 Hz, MethodB replanning every 10 s, with the planner process's
@@ -16,12 +16,11 @@ import shapely
 
 from messages.scenario import load_scenario, scenario_from_dict
 from planner.errors import PlannerConfigError
-from planner.method_b import Ellipse, fit_ellipse
-from planner.methods import Obstacle, World
-from planner.models import planning_model
-from planner.ocp import OCPSettings
-from planner.warmstart import (ENTITY_ROOT, MethodB, MethodBSettings, _splits_for, chord_factor, hull_points,
-                               obstacle_ellipse)
+from planner.geometry.ellipses import Ellipse, _splits_for, chord_factor, fit_ellipse, hull_points, obstacle_ellipse
+from planner.method_b.method import ENTITY_ROOT, MethodB, MethodBSettings
+from planner.ocp.models import planning_model
+from planner.ocp.problem import OCPSettings
+from planner.world import Obstacle, World
 
 ROOT = Path(__file__).resolve().parents[2]
 SHARED = ROOT / "scenarios" / "milliampere_obstacles_closed_loop.toml"

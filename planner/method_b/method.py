@@ -7,9 +7,9 @@
 - one ellipse per known static obstacle on a set of hull points (3.2.34f), hard (no slack).
 
 Warm start (Bitar et al. 2019: the optimisation locks onto the route of its guess). The straight-line guess
-through the road map's reduced waypoints (``plan_roadmap`` + ``initial_guess``) on the first solve and after
-every road-map rebuild; the previous plan shifted (``PlanningMethod._warm_start``) after a success. The road
-map is rebuilt from the vessel's CURRENT pose whenever ``World.version`` changes (a ``replan`` event), and
+through the road map's reduced waypoints (``route.plan_roadmap`` + ``route.initial_guess``) on the first solve
+and after every road-map rebuild; the previous plan shifted (``PlanningMethod._warm_start``) after a success.
+The road map is rebuilt from the vessel's CURRENT pose whenever ``World.version`` changes (a ``replan`` event), and
 after a failed solve or an expired plan, so a guess always starts where the vessel is. When a road-map guess
 fails (IPOPT finds the guess's route infeasible), the same call solves again from rest at the current pose
 (``hold_guess``), which satisfies every ellipse that does not already hold the vessel.
@@ -28,7 +28,8 @@ end points lie outside k E (E with semi-axes a >= b, scaled by k) stays outside 
 to the centre is at least sqrt(k^2 - (L / 2b)^2) away).
 
 1. Between hull points: a hull edge passing over an obstacle shorter than the edge (Clipper: 66 m sides).
-   Edges are split (``HullPointEllipseConstraint``: the extra points are affine combinations of the vertices)
+   Edges are split (``ocp.hull_points.HullPointEllipseConstraint``: the extra points are affine combinations
+   of the vertices)
    until the growth that costs is at most ``MethodBSettings.max_growth`` for the smallest obstacle the
    scenario may show (at most ``max_hull_points`` points); the factor k_h of the longest remaining chord
    covers the rest.
@@ -38,11 +39,11 @@ to the centre is at least sqrt(k^2 - (L / 2b)^2) away).
    k_s only grows, so later replans keep it. No blanket sweep margin: measured, it grew the Clipper's
    ellipses by 28 % (bow swinging 46 m per 10 s interval in the guess) and closed passages.
 
-E is ``fit_ellipse(polygon, clearance_m)``: it encloses the obstacle grown by the clearance, the room for the
-DP tracking error; fitted once per obstacle and cached, then scaled by k_h k_s per solve. Where the hull points
-at the current or the dock pose lie inside a scaled ellipse (a vessel close to an obstacle, a dock beside one),
-that ellipse is shrunk for the solve just enough to admit them; ``info['ellipse_warnings']`` says when it then
-no longer covers its obstacle.
+E is ``geometry.ellipses.fit_ellipse(polygon, clearance_m)``: it encloses the obstacle grown by the clearance, the
+room for the DP tracking error; fitted once per obstacle and cached, then scaled by k_h k_s per solve. Where the
+hull points at the current or the dock pose lie inside a scaled ellipse (a vessel close to an obstacle, a dock
+beside one), that ellipse is shrunk for the solve just enough to admit them; ``info['ellipse_warnings']`` says
+when it then no longer covers its obstacle.
 
 Soft land rows. The polygon's slack penalty k_s (per metre per second) must beat the objective's gain per
 metre of cut corner, or a plan skirting a hard ellipse runs into the wall instead. The pseudo-Huber cost
@@ -59,124 +60,26 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
-import casadi as ca
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from .errors import PlanInfeasible, PlannerConfigError
-from .method_b import Ellipse, RoadmapPlan, fit_ellipse, initial_guess, largest_convex_free_set, plan_roadmap
-from .methods import PlanningMethod, PlanOutcome, World, ocp_settings
-from .models import PlanningModel
-from .ocp import (DockingOCP, EllipseConstraint, HalfSpaceConstraint, MovingEllipseConstraint, OCPResult,
-                  OCPSettings, guess_from_trajectory, hold_guess, polygon_halfspaces)
-from .roadmap import coerce_polygon, hull_half_length, hull_half_width
+from ..base import PlanningMethod, PlanOutcome, ocp_settings
+from ..dynamic import DynamicPolicy, DynamicSettings, policy_from_scenario
+from ..errors import PlanInfeasible, PlannerConfigError
+from ..geometry.ellipses import Ellipse, _splits_for, _world_points, chord_factor, fit_ellipse, hull_points
+from ..geometry.polygons import coerce_polygon, hull_half_length, hull_half_width
+from ..ocp.hull_points import HullPointEllipseConstraint
+from ..ocp.models import PlanningModel
+from ..ocp.problem import (DockingOCP, HalfSpaceConstraint, OCPResult, OCPSettings, guess_from_trajectory,
+                           hold_guess, polygon_halfspaces)
+from ..world import World
+from .route import RoadmapPlan, initial_guess, largest_convex_free_set, plan_roadmap
 
-__all__ = ["MethodB", "MethodBSettings", "HullPointEllipseConstraint", "HullPointMovingEllipseConstraint",
-           "hull_points", "obstacle_ellipse", "chord_factor", "ENTITY_ROOT"]
+__all__ = ["MethodB", "MethodBSettings", "ENTITY_ROOT"]
 
 ENTITY_ROOT = "world/method_b"
 """Rerun entity root of method B's geometry."""
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Hull points and ellipse growth
-# --------------------------------------------------------------------------------------------------------------
-
-
-def hull_points(hull: np.ndarray, splits: Sequence[int]) -> np.ndarray:
-    """Body-frame hull vertices with ``splits[i]`` equally spaced points inserted on edge i (v_i -> v_i+1), (p, 2).
-
-    The order is v_0, edge-0 points, v_1, edge-1 points, ...; the same affine combinations of the world
-    vertices give the world points (``HullPointEllipseConstraint``).
-    """
-    v = np.asarray(hull, dtype=float)
-    out = []
-    for i in range(len(v)):
-        a, b = v[i], v[(i + 1) % len(v)]
-        out.append(a)
-        m = int(splits[i])
-        out += [a + (j / (m + 1)) * (b - a) for j in range(1, m + 1)]
-    return np.array(out)
-
-
-def _splits_for(hull: np.ndarray, target_chord: float, max_points: int) -> tuple[int, ...]:
-    """Points to insert per hull edge so no chord exceeds ``target_chord`` (m), within ``max_points`` in all."""
-    v = np.asarray(hull, dtype=float)
-    lens = np.linalg.norm(np.roll(v, -1, axis=0) - v, axis=1)
-    splits = np.maximum(np.ceil(lens / max(target_chord, 1e-9)).astype(int) - 1, 0)
-    budget = max(0, int(max_points) - len(v))
-    while splits.sum() > budget:
-        # drop a point where it costs least: on the edge whose chords stay shortest without it
-        chord_if_less = np.where(splits > 0, lens / np.maximum(splits, 1), np.inf)
-        splits[int(np.argmin(chord_if_less))] -= 1
-    return tuple(int(s) for s in splits)
-
-
-def chord_factor(chord: float, minor: float) -> float:
-    """k = sqrt(1 + (chord / 2 b)^2): a segment of length ``chord`` (m) with both ends outside k E misses E (b =
-    ``minor``, E's smaller semi-axis, m). See the module docstring."""
-    return math.sqrt(1.0 + (0.5 * chord / minor) ** 2)
-
-
-def obstacle_ellipse(polygon, clearance_m: float, chord_m: float = 0.0, sweep_m: float = 0.0) -> Ellipse:
-    """The ellipse method B constrains hull points against (thesis 3.2.34f), for a direct use elsewhere.
-
-    ``fit_ellipse(polygon, clearance_m)`` (encloses every point within ``clearance_m`` of the obstacle), scaled
-    by ``chord_factor(chord_m, b) * chord_factor(sweep_m, b)`` so that hull edges up to ``chord_m`` between
-    constrained points and point motions up to ``sweep_m`` per interval stay outside the grown ellipse.
-    """
-    base = fit_ellipse(polygon, clearance_m)
-    k = chord_factor(chord_m, base.semi_axes[1]) * chord_factor(sweep_m, base.semi_axes[1])
-    return Ellipse(base.center, base.semi_axes * k, base.angle)
-
-
-class HullPointEllipseConstraint(EllipseConstraint):
-    """``EllipseConstraint`` (eq. 3.2.21/3.2.34f) on the hull vertices plus ``splits[i]`` points per hull edge.
-
-    The OCP hands every spatial piece the world positions of the hull vertices; the extra points are affine
-    combinations of them, so they ride on the rigid body exactly. Rows: points x ``max_count`` per stage.
-    """
-
-    def __init__(self, max_count: int, eps: float, splits: Sequence[int]):
-        super().__init__(max_count, eps)
-        self.splits = tuple(int(s) for s in splits)
-
-    def expr(self, points: ca.SX, p: ca.SX, s: ca.SX) -> ca.SX:
-        return super().expr(_split_edges(points, self.splits, type(self).__name__), p, s)
-
-    def __repr__(self) -> str:
-        return f"HullPointEllipseConstraint(max_count={self.max_count}, eps={self.eps}, splits={self.splits})"
-
-
-class HullPointMovingEllipseConstraint(MovingEllipseConstraint):
-    """``MovingEllipseConstraint`` (predicted moving obstacles) on the hull vertices plus ``splits[i]`` points per
-    hull edge, as ``HullPointEllipseConstraint``."""
-
-    def __init__(self, max_count: int, eps: float, splits: Sequence[int], intervals: int | None = None):
-        super().__init__(max_count, eps, intervals)
-        self.splits = tuple(int(s) for s in splits)
-
-    def expr_at(self, points: ca.SX, p: ca.SX, s: ca.SX, node: float) -> ca.SX:
-        return super().expr_at(_split_edges(points, self.splits, type(self).__name__), p, s, node)
-
-    def __repr__(self) -> str:
-        return (f"HullPointMovingEllipseConstraint(max_count={self.max_count}, eps={self.eps}, "
-                f"splits={self.splits}, intervals={self.intervals})")
-
-
-def _split_edges(points: ca.SX, splits: tuple[int, ...], who: str) -> ca.SX:
-    """World hull vertices (2, n) -> the points of ``hull_points`` (2, p), as affine combinations."""
-    n = points.shape[1]
-    if n != len(splits):
-        raise PlannerConfigError(f"{who} was made for a {len(splits)}-vertex hull, got {n} vertices")
-    cols = []
-    for i in range(n):
-        a, b = points[:, i], points[:, (i + 1) % n]
-        cols.append(a)
-        m = splits[i]
-        cols += [a + (j / (m + 1)) * (b - a) for j in range(1, m + 1)]
-    return ca.horzcat(*cols)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -234,15 +137,6 @@ def _poly_key(poly: np.ndarray) -> bytes:
     return np.ascontiguousarray(poly, dtype=float).tobytes()
 
 
-def _world_points(points: np.ndarray, eta: np.ndarray) -> np.ndarray:
-    """Body-frame points (p, 2) at poses eta (m, 3) -> (m, p, 2)."""
-    eta = np.atleast_2d(eta)
-    c, s = np.cos(eta[:, 2])[:, None], np.sin(eta[:, 2])[:, None]
-    x = c * points[None, :, 0] - s * points[None, :, 1] + eta[:, 0:1]
-    y = s * points[None, :, 0] + c * points[None, :, 1] + eta[:, 1:2]
-    return np.stack([x, y], axis=-1)
-
-
 def _ellipse_outline(e: Ellipse, n: int = 64, *, circumscribe: bool = False) -> np.ndarray:
     """Closed outline (n + 1, 2) through n points of the ellipse, or (``circumscribe``) of an n-gon holding it."""
     th = np.linspace(0.0, 2 * math.pi, n + 1)
@@ -267,8 +161,6 @@ class MethodB(PlanningMethod):
     def __init__(self, model: PlanningModel, settings: OCPSettings, harbor, *, dock=None,
                  expected_obstacles: Sequence[np.ndarray] = (), start=None,
                  method_settings: MethodBSettings | None = None, dynamic=None):
-        from .dynamic import DynamicPolicy, DynamicSettings  # planner.dynamic imports this module
-
         super().__init__(model, settings)
         self.dynamic = dynamic if dynamic is not None else DynamicPolicy(model.hull, DynamicSettings())
         self.harbor = np.asarray(coerce_polygon(harbor, "harbor").exterior.coords)[:-1]
@@ -326,8 +218,6 @@ class MethodB(PlanningMethod):
         known = sum(1 for o in scenario.obstacles if o.kind == "known")
         settings = replace(ocp_settings(pc, len(scenario.harbor.polygon)), max_ellipses=known)
         opts = MethodBSettings(clearance_m=pc.margin_m if pc.margin_m > 0 else None)
-        from .dynamic import policy_from_scenario  # planner.dynamic imports this module
-
         dynamic = policy_from_scenario(scenario, model.hull)
         return cls(model, settings, np.asarray(scenario.harbor.polygon, dtype=float), dock=scenario.dock.pose,
                    start=scenario.start.pose, expected_obstacles=statics, method_settings=opts, dynamic=dynamic)

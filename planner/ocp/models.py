@@ -1,6 +1,6 @@
 """CasADi planning models for the docking OCP (Odven 2022, section 3.2.2).
 
-Each model gives the OCP builder (``planner.ocp.DockingOCP``) what it needs and nothing else:
+Each model gives the OCP builder (``planner.ocp.problem.DockingOCP``) what it needs and nothing else:
 
 - ``nx``, ``nu``: state and control dimensions; ``ode``: ``casadi.Function('ode', [x, u], [xdot])`` on SX;
 - ``x_lb``/``x_ub``, ``u_lb``/``u_ub``: variable bounds (eq. 3.2.26c-d) in physical units;
@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from fmus.params import MilliAmpereParams, NorthernClipperParams, load_vessel
-from planner.errors import PlannerConfigError
+from ..errors import PlannerConfigError
 
 __all__ = [
     "PlanningModel",

@@ -1,9 +1,10 @@
-"""Method B (thesis 3.2.4, 3.2.5): road map, straight-line initial guess, ellipses and the convex spatial set.
+"""Method B's route (thesis 3.2.4, 3.2.5): road map, straight-line initial guess and the convex spatial set.
 
-``plan_roadmap`` runs the geometry of ``planner.roadmap`` (CDT, medial axis, A*, hull-aware waypoint reduction)
-for one harbor and returns a ``RoadmapPlan``. ``initial_guess`` spreads the reduced waypoints over the OCP
-horizon. ``fit_ellipse`` and ``ellipse_constraint_value`` give the obstacle constraints (eq. 3.2.20-3.2.21), and
-``largest_convex_free_set`` the spatial set S_s of eq. 3.2.23, which for method B only has to exclude land.
+``plan_roadmap`` runs the geometry of ``planner.method_b.roadmap`` (CDT, medial axis, A*, hull-aware waypoint
+reduction) for one harbor and returns a ``RoadmapPlan``. ``initial_guess`` spreads the reduced waypoints over the
+OCP horizon. ``planner.geometry.ellipses`` (``fit_ellipse``, ``ellipse_constraint_value``) gives the obstacle
+constraints (eq. 3.2.20-3.2.21), and ``largest_convex_free_set`` the spatial set S_s of eq. 3.2.23, which for
+method B only has to exclude land.
 
 Units: metres, seconds, radians; eta = [x north, y east, psi], nu = [u, v, r] in the body frame (Fossen 2011).
 """
@@ -18,24 +19,12 @@ import shapely
 from shapely.geometry import MultiPoint, Polygon
 from shapely.ops import nearest_points
 
-from .errors import PlannerConfigError, PlanInfeasible
-from .roadmap import (
-    DEFAULT_INFLATION_FRACTIONS,
-    Route,
-    coerce_polygon,
-    free_space_polygon,
-    hull_half_length,
-    hull_half_width,
-    medial_axis,
-    route,
-    triangulate,
-)
+from ..errors import PlannerConfigError, PlanInfeasible
+from ..geometry.polygons import coerce_polygon, free_space_polygon, hull_half_length, hull_half_width
+from .roadmap import DEFAULT_INFLATION_FRACTIONS, Route, medial_axis, route, triangulate
 
 __all__ = [
-    "Ellipse",
     "RoadmapPlan",
-    "ellipse_constraint_value",
-    "fit_ellipse",
     "initial_guess",
     "largest_convex_free_set",
     "plan_roadmap",
@@ -52,12 +41,6 @@ def _pose(p, what: str) -> np.ndarray:
 def _wrap(a: float | np.ndarray) -> float | np.ndarray:
     """Angle wrapped to [-pi, pi)."""
     return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
-
-
-def _axis_angle(a: float) -> float:
-    """Direction of an undirected axis, in (-pi/2, pi/2]."""
-    a = math.remainder(a, math.pi)
-    return a + math.pi if a <= -math.pi / 2 else a
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -117,7 +100,7 @@ def plan_roadmap(
 
     ``harbor`` and each obstacle: shapely Polygon, (n, 2) vertices (m) or an object with ``.polygon``.
     ``hull``: body-frame hull vertices (n, 2) (m) or a vessel parameter object with ``.hull``. Every collision
-    test asks for a clearance of hull half-width + ``margin`` (m) from land; see ``planner.roadmap`` for the
+    test asks for a clearance of hull half-width + ``margin`` (m) from land; see ``planner.method_b.roadmap`` for the
     fallbacks. ``max_edge`` (m) densifies the free-space boundary before triangulating (default: no
     refinement, as in the thesis). ``k_connect``: how many nearest reachable medial-axis nodes each pose is
     joined to. ``pose_radius`` (m, default hull half-length + inflation): within this distance of the start or
@@ -274,155 +257,6 @@ def initial_guess(
     nu[:, 2] = v * slope
     nu[~moving] = 0.0
     return t, eta, nu
-
-
-# --------------------------------------------------------------------------------------------------------------
-# Elliptic obstacle constraints (eq. 3.2.20-3.2.21)
-# --------------------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Ellipse:
-    """An ellipse in the local harbor frame: ((x'/a)^2 + (y'/b)^2 <= 1 inside, x', y' along its axes)."""
-
-    center: np.ndarray
-    """Centre (o_x, o_y), shape (2,), m."""
-    semi_axes: np.ndarray
-    """Semi-axes (a, b), shape (2,), m; a along ``angle``, a >= b."""
-    angle: float
-    """Direction of the first axis, rad from north (x) towards east (y); 0 gives the thesis's axis-aligned case."""
-
-    def level(self, points) -> np.ndarray:
-        """(x'/a)^2 + (y'/b)^2 for points (k, 2) (m): < 1 inside, 1 on, > 1 outside; shape (k,)."""
-        p = np.atleast_2d(np.asarray(points, dtype=float)) - self.center
-        c, s = math.cos(self.angle), math.sin(self.angle)
-        xl = c * p[:, 0] + s * p[:, 1]
-        yl = -s * p[:, 0] + c * p[:, 1]
-        return (xl / self.semi_axes[0]) ** 2 + (yl / self.semi_axes[1]) ** 2
-
-
-def ellipse_constraint_value(ellipse: Ellipse, points, eps: float = 1e-6) -> np.ndarray:
-    """Left side of eq. 3.2.21, -log(level + eps) + log(1 + eps), per point (k, 2): <= 0 on or outside the ellipse.
-
-    The thesis writes it for an axis-aligned ellipse; ``level`` uses the ellipse's own axes. eps > 0 keeps the
-    log finite at the centre.
-    """
-    if not (eps > 0 and math.isfinite(eps)):
-        raise PlannerConfigError(f"eps must be a small positive number, got {eps!r}")
-    return -np.log(ellipse.level(points) + eps) + math.log(1.0 + eps)
-
-
-_BUFFER_QUAD_SEGS = 8
-
-
-def _aligned_min_area_ellipse(pts: np.ndarray, semi0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-area axis-aligned ellipse holding ``pts`` (k, 2): (centre, semi-axes), by a log-barrier Newton method.
-
-    Convex form: the ellipse {x : ||P x + b|| <= 1} with P = diag(p1, p2) > 0 has centre -b / p and semi-axes
-    1 / p; minimise -log p1 - log p2 subject to g_i = (p1 x_i + b1)^2 + (p2 y_i + b2)^2 <= 1, jointly convex in
-    z = (p1, p2, b1, b2). Barrier path t = 1, 50, 2500, ... to a duality gap n / t < 1e-6 (log-area within 1e-6
-    of the least); Newton steps with backtracking, floored at the damped step that self-concordance makes safe.
-    ``semi0``: semi-axes of an axis-aligned ellipse centred at the origin that holds the points (start point).
-    """
-    scale = float(np.max(np.abs(pts)))
-    n = len(pts)
-    amat = np.zeros((n, 4))
-    bmat = np.zeros((n, 4))
-    amat[:, 0], amat[:, 2] = pts[:, 0] / scale, 1.0
-    bmat[:, 1], bmat[:, 3] = pts[:, 1] / scale, 1.0
-    z = np.array([scale / (1.2 * semi0[0]), scale / (1.2 * semi0[1]), 0.0, 0.0])
-
-    def merit(z: np.ndarray, t: float) -> float:
-        u, w = amat @ z, bmat @ z
-        slack = 1.0 - u * u - w * w
-        if z[0] <= 0 or z[1] <= 0 or slack.min() <= 0:
-            return math.inf
-        return -t * math.log(z[0] * z[1]) - float(np.log(slack).sum())
-
-    t = 1.0
-    while True:
-        for _ in range(60):
-            u, w = amat @ z, bmat @ z
-            inv = 1.0 / (1.0 - u * u - w * w)
-            gg = 2.0 * (u[:, None] * amat + w[:, None] * bmat)
-            grad = gg.T @ inv
-            grad[:2] -= t / z[:2]
-            hess = 2.0 * ((amat.T * inv) @ amat + (bmat.T * inv) @ bmat) + (gg.T * inv * inv) @ gg
-            hess[0, 0] += t / z[0] ** 2
-            hess[1, 1] += t / z[1] ** 2
-            step = -np.linalg.solve(hess, grad)
-            dec = float(-grad @ step)
-            if dec < 1e-10:
-                break
-            # largest step keeping every g_i < 1 and p > 0 (g_i is quadratic along the step)
-            du, dw = amat @ step, bmat @ step
-            qa = du * du + dw * dw
-            qb = 2.0 * (u * du + w * dw)
-            qc = u * u + w * w - 1.0
-            # positive root of qa a^2 + qb a + qc (qc < 0, qa >= 0) in the cancellation-free form -2 qc / (qb + D)
-            den = 0.5 * (qb + np.sqrt(qb * qb - 4 * qa * qc))
-            roots = np.where(den > 0, -qc / np.maximum(den, 1e-300), np.inf)
-            amax = min(float(roots.min()), *(-z[k] / step[k] for k in (0, 1) if step[k] < 0), math.inf)
-            lam = math.sqrt(dec)
-            a = min(1.0, 0.99 * amax)
-            if lam >= 0.25:
-                # backtrack, but never below the damped step 1 / (1 + lambda) that self-concordance guarantees
-                f0, floor = merit(z, t), 1.0 / (1.0 + lam)
-                while a > floor and merit(z + a * step, t) > f0 - 0.25 * a * dec:
-                    a *= 0.5
-                a = max(a, min(floor, 0.99 * amax))
-            z = z + a * step
-        if n / t < 1e-6:
-            break
-        t *= 50.0
-    p, b = z[:2], z[2:]
-    return -b / p * scale, scale / p
-
-
-def fit_ellipse(obstacle_polygon, hull_margin: float = 0.0) -> Ellipse:
-    """A small ellipse enclosing the obstacle (grown by ``hull_margin`` m), aligned with its minimum rotated rectangle.
-
-    The thesis fits axis-aligned ellipses; we align the axes with the obstacle's minimum rotated rectangle and
-    take, among ellipses with those axes, the one of least area that contains the obstacle (a small convex
-    programme, see ``_aligned_min_area_ellipse``). For a rectangle with half-sides (p, q) that is semi-axes
-    (sqrt 2 p, sqrt 2 q) through its corners, used in closed form; a square of side a gets the circumscribed
-    circle r = a / sqrt 2.
-
-    With ``hull_margin`` > 0 the ellipse encloses every point within that distance of the obstacle: it is fitted
-    to a round buffer whose radius is enlarged so the buffer's chords lie outside the true offset curve. The
-    result is finally scaled up, if rounding requires, so that every fitted vertex has level <= 1.
-    """
-    poly = coerce_polygon(obstacle_polygon, "obstacle")
-    if not (hull_margin >= 0 and math.isfinite(hull_margin)):
-        raise PlannerConfigError(f"hull_margin must be a finite length >= 0 m, got {hull_margin!r}")
-    rect = shapely.oriented_envelope(poly)
-    rc = np.asarray(rect.exterior.coords)[:4]
-    e0, e1 = rc[1] - rc[0], rc[2] - rc[1]
-    major = e0 if np.linalg.norm(e0) >= np.linalg.norm(e1) else e1
-    angle = _axis_angle(math.atan2(major[1], major[0]))
-    c, s = math.cos(angle), math.sin(angle)
-    axes = np.array([[c, -s], [s, c]])
-    half = 0.5 * np.array([max(np.linalg.norm(e0), np.linalg.norm(e1)), min(np.linalg.norm(e0), np.linalg.norm(e1))])
-    center0 = rc.mean(axis=0)
-
-    if hull_margin == 0.0 and abs(poly.area - rect.area) <= 1e-9 * rect.area:
-        ell = Ellipse(center0, math.sqrt(2.0) * half, angle)
-        pts = rc
-    else:
-        grown = poly
-        if hull_margin > 0:
-            radius = hull_margin / math.cos(math.pi / (4 * _BUFFER_QUAD_SEGS))
-            grown = poly.buffer(radius, quad_segs=_BUFFER_QUAD_SEGS)
-            half = half + radius
-        pts = np.asarray(grown.exterior.coords)[:-1]
-        ctr_local, semi = _aligned_min_area_ellipse((pts - center0) @ axes, math.sqrt(2.0) * half)
-        ell = Ellipse(center0 + axes @ ctr_local, semi, angle)
-        if semi[1] > semi[0]:
-            ell = Ellipse(ell.center, semi[::-1].copy(), _axis_angle(angle + math.pi / 2))
-    worst = float(np.max(ell.level(pts)))
-    if worst > 1.0:
-        ell = Ellipse(ell.center, ell.semi_axes * math.sqrt(worst) * (1 + 1e-12), ell.angle)
-    return ell
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -1,6 +1,6 @@
 """Method A's planner: the switched OCP over the waypoints of the region route (thesis 3.2.6 eq. 3.2.33, 3.2.7).
 
-``planner.method_a`` gives the route: regions r_0 .. r_m of the tangential decomposition, the waypoints
+``planner.method_a.route`` gives the route: regions r_0 .. r_m of the tangential decomposition, the waypoints
 eta_w,1 .. eta_w,m (overlap centroids, heading along the route) and the dock pose eta_w,m+1. This module turns
 the route into plans. At every planning instant it
 
@@ -8,7 +8,7 @@ the route into plans. At every planning instant it
    the vessel's CO has left the region it should be in, always from the vessel's pose now (``replan`` event);
    no route gives a stop-and-hold plan and a ``no_path`` event, never an exception;
 2. applies the switching rule of 3.2.7: waypoint j is left for j + 1 as soon as the whole hull is inside the
-   overlap O_{r_j r_j+1} that holds waypoint j (``method_a.active_waypoint``; a ``waypoint_switch`` event);
+   overlap O_{r_j r_j+1} that holds waypoint j (``route.active_waypoint``; a ``waypoint_switch`` event);
 3. solves ONE OCP (3.2.33) towards the active waypoint's goal pose with every hull vertex inside region r_j
    (3.2.33e), warm-started from the previous plan shifted when the goal is unchanged, else the line guess;
 4. hands the plan to the moving-obstacle policy (``planner.dynamic``): under ``wait`` a hold at the current
@@ -55,13 +55,14 @@ from typing import Any
 
 import numpy as np
 
-from .errors import PlannerConfigError
-from .geometry import clip_convex, points_in_halfspaces, rotation
-from .dynamic import DynamicPolicy, DynamicSettings, policy_from_scenario
-from .method_a import PathCost, RegionPlan, active_waypoint, plan_region_path
-from .methods import PlanOutcome, PlanningMethod, World, ocp_settings
-from .models import PlanningModel
-from .ocp import DockingOCP, HalfSpaceConstraint, OCPResult, OCPSettings, hold_guess
+from ..base import PlanOutcome, PlanningMethod, ocp_settings
+from ..dynamic import DynamicPolicy, DynamicSettings, policy_from_scenario
+from ..errors import PlannerConfigError
+from ..geometry.polygons import clip_convex, points_in_halfspaces, rotation
+from ..ocp.models import PlanningModel
+from ..ocp.problem import DockingOCP, HalfSpaceConstraint, OCPResult, OCPSettings, hold_guess
+from ..world import World
+from .route import PathCost, RegionPlan, active_waypoint, plan_region_path
 
 __all__ = ["GOAL_POINTS", "MethodA", "MethodASettings", "default_margin", "waypoint_goals"]
 
@@ -77,7 +78,7 @@ class MethodASettings:
     open_loop: bool = False
     """True when the planned thrust is replayed into the plant (control.mode = 'open_loop', thesis 4.1.1)."""
     cost: PathCost = PathCost()
-    """Cost of a route for A* (``method_a.PathCost``)."""
+    """Cost of a route for A* (``route.PathCost``)."""
     switch_tol_m: float = 0.05
     """Containment tolerance of the switching rule (m): the hull may stick out of the overlap by this much."""
     switch_margin_m: float = 0.1

@@ -11,7 +11,7 @@
 
 by direct collocation (section 2.4.3): N intervals of length h = T/N, a Lagrange polynomial of degree d on
 Legendre (or Radau) points per interval, piecewise-constant controls, the running cost by the collocation
-quadrature. The pieces are pluggable: the dynamics model (``planner.models``), the objective
+quadrature. The pieces are pluggable: the dynamics model (``planner.ocp.models``), the objective
 (``PseudoHuberObjective`` eq. 3.2.27-3.2.29, ``QuadraticRankObjective`` eq. 3.2.30-3.2.32), the spatial
 constraints (``HalfSpaceConstraint``, ``EllipseConstraint``, and ``MovingEllipseConstraint`` for predicted
 moving obstacles: an ellipse whose centre is a parameter at every interval boundary, so node k sees the
@@ -32,7 +32,7 @@ there could only make a replan from a slightly-outside state infeasible), and, i
 ``OCPSettings.spatial_at_collocation`` is set, also at the collocation points. Boundaries only is the default:
 it is cheaper by a factor d + 1 in spatial rows and, measured, keeps the collocation polynomial inside the
 polygon to about a millimetre (1.3 mm turning in a corner; 0.19 mm with collocation points too, at ~3x the
-solve time; see ``bench_ocp.py``). ``OCPSettings.margin_m`` shrinks the polygon if that matters.
+solve time; see ``benchmarks/bench_ocp.py``). ``OCPSettings.margin_m`` shrinks the polygon if that matters.
 
 Variable order per stage k is [x_k, u_k, x_k1..x_kd, s_k] with the continuity constraint
 x_{k+1} - p_k(t_{k+1}) = 0 first, so fatrop's structure detection sees an OCP. States and controls are scaled by
@@ -50,8 +50,8 @@ from typing import Any, Protocol
 import casadi as ca
 import numpy as np
 
-from planner.errors import PlannerConfigError
-from planner.models import MilliAmpereModel, NorthernClipperModel, PlanningModel
+from ..errors import PlannerConfigError
+from .models import MilliAmpereModel, NorthernClipperModel, PlanningModel
 
 __all__ = [
     "OCPSettings",
@@ -391,7 +391,7 @@ class EllipseConstraint:
     strictly inactive row -1 - s <= 0. The left side is dimensionless (log scale), so this slack is not in
     metres and saturates inside the ellipse (at -log(eps)): a linear penalty cannot make a deep violation
     expensive, which is why ``OCPSettings.ellipse_slack`` is off (s fixed at 0) by default.
-    Keyword in ``DockingOCP.solve``: ``ellipses`` (a sequence of ``Ellipse``, ``planner.method_b.Ellipse`` or
+    Keyword in ``DockingOCP.solve``: ``ellipses`` (a sequence of ``Ellipse``, ``planner.geometry.ellipses.Ellipse`` or
     (x, y, a, b[, angle])).
     """
 
@@ -413,14 +413,14 @@ class EllipseConstraint:
             raise PlannerConfigError(f"{len(items)} ellipses but the OCP was built for {self.max_count}; build "
                                      f"it with OCPSettings(max_ellipses={len(items)})")
         for i, e in enumerate(items):
-            if hasattr(e, "center") and hasattr(e, "semi_axes"):  # planner.method_b.Ellipse
+            if hasattr(e, "center") and hasattr(e, "semi_axes"):  # planner.geometry.ellipses.Ellipse
                 e = Ellipse(float(e.center[0]), float(e.center[1]), float(e.semi_axes[0]),
                             float(e.semi_axes[1]), float(getattr(e, "angle", 0.0)))
             elif not isinstance(e, Ellipse):
                 try:
                     e = Ellipse(*[float(v) for v in e])
                 except (TypeError, ValueError) as exc:
-                    raise PlannerConfigError(f"ellipse {i} must be an Ellipse, a planner.method_b.Ellipse or "
+                    raise PlannerConfigError(f"ellipse {i} must be an Ellipse, a planner.geometry.ellipses.Ellipse or "
                                              f"(x, y, a, b[, angle]), got {e!r}") from exc
             out[i] = [e.x, e.y, e.a, e.b, e.angle, 1.0]
         return out.T.ravel()
@@ -530,7 +530,7 @@ class MovingEllipseConstraint:
                                      f"MovingEllipseConstraint(max_count={len(items)})")
         for i, e in enumerate(items):
             if not isinstance(e, MovingEllipse):
-                raise PlannerConfigError(f"moving ellipse {i} must be a planner.ocp.MovingEllipse, got {e!r}")
+                raise PlannerConfigError(f"moving ellipse {i} must be a planner.ocp.problem.MovingEllipse, got {e!r}")
             if e.centers.shape != (nb, 2):
                 raise PlannerConfigError(f"moving ellipse {i} has {len(e.centers)} centres; this OCP needs one per "
                                          f"interval boundary, {nb}")
@@ -605,7 +605,7 @@ class OCPSettings:
     solver: str = "ipopt"
     """'ipopt' (MUMPS, AMD ordering; the default: converges on every case tried, detects infeasibility) or
     'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried and needs
-    100+ iterations on some milliAmpere ones; see ``bench_ocp.py``)."""
+    100+ iterations on some milliAmpere ones; see ``benchmarks/bench_ocp.py``)."""
     max_iter: int = 1000
     """Iteration limit. milliAmpere needs ~10-60 iterations; the Northern Clipper 100-370 (nonconvex thrust
     allocation T(alpha) f)."""
@@ -860,7 +860,7 @@ def initial_guess_from_path(model: PlanningModel, waypoints, horizon_s: float, i
 
 
 def guess_from_trajectory(model: PlanningModel, t, eta, nu, *, x0=None) -> InitialGuess:
-    """An ``InitialGuess`` from a pose/velocity trajectory on the OCP grid, e.g. ``planner.method_b.initial_guess``.
+    """An ``InitialGuess`` from a pose/velocity trajectory on the OCP grid, e.g. method B's ``route.initial_guess``.
 
     ``t`` (N+1,) s, ``eta`` (N+1, 3), ``nu`` (N+1, 3) body-frame velocities; the other states (the Clipper's
     azimuth angles) are held at ``x0``'s (default zero), node 0 is ``x0`` if given, controls are zero.
@@ -952,7 +952,7 @@ GuessFn = Callable[[PlanningModel, np.ndarray, np.ndarray, Any, np.ndarray], Ini
 class DockingOCP:
     """The docking OCP for one model, built (and compiled) once, solved many times.
 
-    ``model``: a ``planner.models.PlanningModel``; ``settings``: ``OCPSettings``; ``objective``: default
+    ``model``: a ``planner.ocp.models.PlanningModel``; ``settings``: ``OCPSettings``; ``objective``: default
     ``default_objective(model)``; ``spatial``: constraint pieces, default a ``HalfSpaceConstraint``
     (``max_halfspaces`` rows) plus an ``EllipseConstraint`` if ``max_ellipses > 0``; ``guess``: the initial
     guess when ``solve`` gets no ``warm_start`` (default ``line_guess``).
@@ -962,7 +962,7 @@ class DockingOCP:
                  objective: Objective | None = None, spatial: Sequence[Any] | None = None,
                  guess: GuessFn | None = None):
         if not isinstance(model, PlanningModel):
-            raise PlannerConfigError(f"model must be a planner.models.PlanningModel, got {type(model).__name__}")
+            raise PlannerConfigError(f"model must be a planner.ocp.models.PlanningModel, got {type(model).__name__}")
         self.model = model
         self.settings = settings if settings is not None else OCPSettings()
         self.objective = objective if objective is not None else default_objective(model)

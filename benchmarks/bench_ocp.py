@@ -1,6 +1,6 @@
 """Side-by-side solve times of the docking OCP: IPOPT (MUMPS, AMD) vs fatrop, in one process.
 
-Run ``python -m planner.bench_ocp [--repeats R]``. Solvers are interleaved repeat by repeat so machine noise hits
+Run ``python -m benchmarks.bench_ocp [--repeats R]``. Solvers are interleaved repeat by repeat so machine noise hits
 both alike; the table gives the median wall time of the solver call and the iteration count. Cases:
 
 - milliAmpere (thesis objective 3.2.29), T = 120 s, N = 60, d = 3, 120 x 80 m box, from (60, 40, pi/2) at rest to
@@ -18,8 +18,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from planner.models import MilliAmpereModel, NorthernClipperModel, PlanningModel
-from planner.ocp import DockingOCP, OCPResult, OCPSettings, polygon_halfspaces, shift
+from planner.ocp.models import MilliAmpereModel, NorthernClipperModel, PlanningModel
+from planner.ocp.problem import DockingOCP, OCPResult, OCPSettings, polygon_halfspaces, shift
 
 __all__ = ["main", "hull_excursion"]
 

@@ -24,7 +24,7 @@ import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
-from .errors import PlannerError
+from ..errors import PlannerConfigError, PlannerError
 
 __all__ = [
     "Clearance",
@@ -32,11 +32,15 @@ __all__ = [
     "as_polygon",
     "as_vertices",
     "clip_convex",
+    "coerce_polygon",
     "convex_pieces",
     "free_space",
+    "free_space_polygon",
     "halfspaces",
     "hull_at_pose",
     "hull_fit_headings",
+    "hull_half_length",
+    "hull_half_width",
     "hull_polygon",
     "is_convex",
     "points_in_halfspaces",
@@ -163,7 +167,7 @@ def halfspaces(polygon, tol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
     if bad is not None:
         raise GeometryError(
             f"polygon is not convex (vertex {bad} at {v[bad].tolist()}); split it into convex pieces "
-            "(planner.geometry.convex_pieces) or use its convex hull"
+            "(planner.geometry.polygons.convex_pieces) or use its convex hull"
         )
     v = _drop_repeats(v, tol * _scale(v))
     if signed_area(v) < 0:
@@ -546,3 +550,75 @@ def signed_clearance(hull, eta, harbor, obstacles: Iterable = ()) -> np.ndarray 
     once when evaluating many trajectories on the same map.
     """
     return Clearance.from_map(harbor, obstacles)(hull, eta)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# Polygon and hull helpers of method B's road map and ellipses (they name the input in their messages)
+# --------------------------------------------------------------------------------------------------------------
+
+
+def coerce_polygon(obj, what: str = "polygon") -> Polygon:
+    """A valid, counter-clockwise shapely Polygon from a Polygon, (n, 2) vertices (m), or an object with ``.polygon``.
+
+    (Overlaps ``as_polygon``; kept apart, with the caller's name for the input in the message and
+    scenario ``ObstacleConfig``-like objects accepted, until the two are merged.)
+
+    Raises PlannerConfigError naming ``what`` when the outline has fewer than 3 vertices, non-finite
+    coordinates, zero area, or self-intersects.
+    """
+    if hasattr(obj, "polygon") and not isinstance(obj, Polygon):
+        obj = obj.polygon
+    if isinstance(obj, Polygon):
+        poly = obj
+    else:
+        try:
+            pts = np.asarray(obj, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise PlannerConfigError(f"{what}: expected an (n, 2) array of vertices in metres ({exc})") from None
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 3:
+            raise PlannerConfigError(f"{what}: expected an (n, 2) array of n >= 3 vertices, got shape {pts.shape}")
+        if not np.all(np.isfinite(pts)):
+            raise PlannerConfigError(f"{what}: vertices must be finite numbers")
+        poly = Polygon(pts)
+    if poly.is_empty or not poly.is_valid or poly.area <= 0.0:
+        reason = shapely.is_valid_reason(poly) if not poly.is_empty else "empty"
+        raise PlannerConfigError(f"{what}: not a valid polygon with positive area ({reason}); list the vertices "
+                                 "in order around the outline without crossing edges")
+    return shapely.orient_polygons(poly)
+
+
+def free_space_polygon(harbor, obstacles: Iterable = ()) -> Polygon | MultiPolygon:
+    """Free water F = harbor minus the union of the obstacles (m). A MultiPolygon when the obstacles split it.
+
+    (Same as ``free_space`` apart from the error messages, which name the harbor or obstacle i.)
+    """
+    h = coerce_polygon(harbor, "harbor")
+    obs = [coerce_polygon(o, f"obstacle {i}") for i, o in enumerate(obstacles)]
+    free = h.difference(shapely.union_all(obs)) if obs else h
+    if free.is_empty:
+        return MultiPolygon()
+    if free.geom_type == "GeometryCollection":
+        free = MultiPolygon([g for g in free.geoms if g.geom_type == "Polygon" and g.area > 0])
+    return free
+
+
+def _hull_vertices(hull) -> np.ndarray:
+    v = np.asarray(getattr(hull, "hull", hull), dtype=float)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
+        raise PlannerConfigError(f"hull: expected an (n, 2) array of n >= 3 finite body-frame vertices (m), "
+                                 f"got shape {v.shape}")
+    return v
+
+
+def hull_half_width(hull) -> float:
+    """Half-width of the hull (m): max |y| over the body-frame vertices (x forward, y starboard).
+
+    ``hull`` is an (n, 2) vertex array or an object with a ``.hull`` array (the vessel parameter classes). The
+    largest |y| rather than half the y-span keeps the value safe for a hull asymmetric about its centreline.
+    """
+    return float(np.max(np.abs(_hull_vertices(hull)[:, 1])))
+
+
+def hull_half_length(hull) -> float:
+    """Half-length of the hull (m): max |x| over the body-frame vertices (same input as ``hull_half_width``)."""
+    return float(np.max(np.abs(_hull_vertices(hull)[:, 0])))

@@ -17,9 +17,9 @@ opposite-side tangents of the other obstacles". So every candidate touches its g
 regions around neighbouring obstacles overlap, which is what the waypoints of method A need.
 
 Non-convex harbors: the workspace is the harbor's convex hull, and the land inside it (quay pockets, piers,
-islands = holes) is split into convex pieces (``geometry.convex_pieces``) that are treated exactly like
-obstacles. Their edges make tangents too, so the quay's own corners cut the harbor. (Splitting the water into
-convex pieces instead would give pieces that only touch, never overlap.) Non-convex obstacles are split the
+islands = holes) is split into convex pieces (``geometry.polygons.convex_pieces``) that are treated exactly
+like obstacles. Their edges make tangents too, so the quay's own corners cut the harbor. (Splitting the water
+into convex pieces instead would give pieces that only touch, never overlap.) Non-convex obstacles are split the
 same way.
 
 Every candidate is verified independently with shapely before use (convex, area above a floor, inside the
@@ -38,7 +38,7 @@ import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Polygon
 
-from .geometry import (
+from ..geometry.polygons import (
     _area,
     _clip,
     as_polygon,

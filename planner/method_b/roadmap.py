@@ -10,7 +10,7 @@ Pipeline (all lengths in metres, local harbor frame, x north, y east):
    triangles stays in their union only if it crosses the shared edge; where it does not (a non-convex pair of
    triangles) the edge is routed through the shared edge's midpoint, so every medial-axis edge lies in F.
 4. The start and dock positions are joined to their nearest reachable nodes, A* (thesis Algorithm 1,
-   ``planner.search.astar``) finds the shortest route, and thesis Algorithm 3 (Bitar et al. 2019) reduces it.
+   ``planner.geometry.search.astar``) finds the shortest route, and thesis Algorithm 3 (Bitar et al. 2019) reduces it.
 
 Hull-aware collision test (our change to the thesis). The thesis's Method B checks the waypoint-reduction
 segments against the bare obstacles, so the straight-line initial guess ignores the hull; section 4.4.3 names
@@ -40,25 +40,21 @@ in the thesis; ``triangle_quality`` reports the shape statistics.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import shapely
 from shapely.geometry import MultiPolygon, Point, Polygon
 
-from .errors import PlannerConfigError
-from .search import astar
+from ..errors import PlannerConfigError
+from ..geometry.search import astar
 
 __all__ = [
     "DEFAULT_INFLATION_FRACTIONS",
     "MedialAxis",
     "Route",
     "SegmentChecker",
-    "coerce_polygon",
-    "free_space_polygon",
-    "hull_half_length",
-    "hull_half_width",
     "medial_axis",
     "reduce_waypoints",
     "route",
@@ -68,78 +64,6 @@ __all__ = [
 
 DEFAULT_INFLATION_FRACTIONS = (1.0, 0.75, 0.5, 0.25, 0.0)
 """Fractions of the full inflation tried in turn when a collision test blocks every option."""
-
-
-# --------------------------------------------------------------------------------------------------------------
-# General polygon helpers (candidates for planner/geometry.py)
-# --------------------------------------------------------------------------------------------------------------
-
-
-def coerce_polygon(obj, what: str = "polygon") -> Polygon:
-    """A valid, counter-clockwise shapely Polygon from a Polygon, (n, 2) vertices (m), or an object with ``.polygon``.
-
-    (Overlaps ``planner.geometry.as_polygon``; kept here, with the caller's name for the input in the message and
-    scenario ``ObstacleConfig``-like objects accepted, until the two are merged.)
-
-    Raises PlannerConfigError naming ``what`` when the outline has fewer than 3 vertices, non-finite
-    coordinates, zero area, or self-intersects.
-    """
-    if hasattr(obj, "polygon") and not isinstance(obj, Polygon):
-        obj = obj.polygon
-    if isinstance(obj, Polygon):
-        poly = obj
-    else:
-        try:
-            pts = np.asarray(obj, dtype=float)
-        except (TypeError, ValueError) as exc:
-            raise PlannerConfigError(f"{what}: expected an (n, 2) array of vertices in metres ({exc})") from None
-        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 3:
-            raise PlannerConfigError(f"{what}: expected an (n, 2) array of n >= 3 vertices, got shape {pts.shape}")
-        if not np.all(np.isfinite(pts)):
-            raise PlannerConfigError(f"{what}: vertices must be finite numbers")
-        poly = Polygon(pts)
-    if poly.is_empty or not poly.is_valid or poly.area <= 0.0:
-        reason = shapely.is_valid_reason(poly) if not poly.is_empty else "empty"
-        raise PlannerConfigError(f"{what}: not a valid polygon with positive area ({reason}); list the vertices "
-                                 "in order around the outline without crossing edges")
-    return shapely.orient_polygons(poly)
-
-
-def free_space_polygon(harbor, obstacles: Iterable = ()) -> Polygon | MultiPolygon:
-    """Free water F = harbor minus the union of the obstacles (m). A MultiPolygon when the obstacles split it.
-
-    (Same as ``planner.geometry.free_space`` apart from the error messages, which name the harbor or obstacle i.)
-    """
-    h = coerce_polygon(harbor, "harbor")
-    obs = [coerce_polygon(o, f"obstacle {i}") for i, o in enumerate(obstacles)]
-    free = h.difference(shapely.union_all(obs)) if obs else h
-    if free.is_empty:
-        return MultiPolygon()
-    if free.geom_type == "GeometryCollection":
-        free = MultiPolygon([g for g in free.geoms if g.geom_type == "Polygon" and g.area > 0])
-    return free
-
-
-def _hull_vertices(hull) -> np.ndarray:
-    v = np.asarray(getattr(hull, "hull", hull), dtype=float)
-    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.all(np.isfinite(v)):
-        raise PlannerConfigError(f"hull: expected an (n, 2) array of n >= 3 finite body-frame vertices (m), "
-                                 f"got shape {v.shape}")
-    return v
-
-
-def hull_half_width(hull) -> float:
-    """Half-width of the hull (m): max |y| over the body-frame vertices (x forward, y starboard).
-
-    ``hull`` is an (n, 2) vertex array or an object with a ``.hull`` array (the vessel parameter classes). The
-    largest |y| rather than half the y-span keeps the value safe for a hull asymmetric about its centreline.
-    """
-    return float(np.max(np.abs(_hull_vertices(hull)[:, 1])))
-
-
-def hull_half_length(hull) -> float:
-    """Half-length of the hull (m): max |x| over the body-frame vertices (same input as ``hull_half_width``)."""
-    return float(np.max(np.abs(_hull_vertices(hull)[:, 0])))
 
 
 class SegmentChecker:

@@ -1,11 +1,11 @@
-"""Method A: region graph, A* route and waypoints over the tangential decomposition (thesis 3.2.3, 3.2.5, 3.2.7).
+"""Method A's route: region graph, A* route, waypoints over the tangential decomposition (thesis 3.2.3, 3.2.5, 3.2.7).
 
-Graph (thesis "Graph and waypoint generation"). Nodes are the regions S_{k,s} of ``planner.decomposition``;
+Graph (thesis "Graph and waypoint generation"). Nodes are the regions S_{k,s} of ``method_a.decomposition``;
 two regions are joined when they overlap, O_ij = S_i ∩ S_j (a convex polygon). Each overlap carries the weight
 of eq. 3.2.19, ``w = 1 - |3 Â(S_b)^2 / (Â(O_ij) + eps)|`` with areas normalised by the largest overlap. An
 overlap is dropped as an edge when ``w < 0`` (the thesis rule: too small for the hull) or when the hull cannot
-be placed inside it at any heading (``geometry.hull_fit_headings``, 5 degree steps). The second test is the
-one that matters for large hulls: eq. 3.2.19 compares areas only, and with a large harbor the largest overlap
+be placed inside it at any heading (``geometry.polygons.hull_fit_headings``, 5 degree steps). The second test is
+the one that matters for large hulls: eq. 3.2.19 compares areas only, and with a large harbor the largest overlap
 makes ``Â(S_b)^2`` tiny, so a long 12 m wide strip passes it although an 18 m wide hull cannot enter it
 (thesis 4.4.1). The fit test is also exactly what the switching rule below needs: the hull must be inside an
 overlap at the moment of switching.
@@ -44,8 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from shapely.geometry import Point
 
-from .decomposition import Decomposition, Region, decompose
-from .geometry import (
+from ..geometry.polygons import (
     GeometryError,
     _area,
     _clip,
@@ -56,7 +55,8 @@ from .geometry import (
     points_in_halfspaces,
     signed_area,
 )
-from .search import astar
+from ..geometry.search import astar
+from .decomposition import Decomposition, Region, decompose
 
 __all__ = [
     "Overlap",

@@ -1,0 +1,42 @@
+"""The planning methods there are, and the one a scenario asks for (``make_method``).
+
+Every method plugs its pieces into the one OCP builder (``planner.ocp.problem.DockingOCP``; the shared parts are
+in ``planner.base``):
+
+| method   | spatial constraint                                      | goal                 | guess                  |
+|----------|---------------------------------------------------------|----------------------|------------------------|
+| direct   | the largest obstacle-free convex part of the (convex)    | the dock             | line, then shifted plan|
+|          | harbor that holds the start (Martinsen et al. 2019)       |                      |                        |
+| A        | the decomposition region of the active waypoint (3.2.33) | the active waypoint  | shifted plan / line    |
+| B        | largest convex land-free set + obstacle ellipses (3.2.34)| the dock             | road-map line, shifted |
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import PlanningMethod, ocp_settings
+from .direct import DirectMethod
+from .errors import PlannerConfigError
+from .method_a.method import MethodA
+from .method_b.method import MethodB
+from .ocp.models import PlanningModel
+
+__all__ = ["make_method", "METHOD_NAMES"]
+
+
+METHOD_NAMES = ("direct", "A", "B")
+
+
+def make_method(scenario, model: PlanningModel) -> PlanningMethod:
+    """The method a scenario asks for."""
+    name = scenario.planner.method
+    harbor = np.asarray(scenario.harbor.polygon, dtype=float)
+    if name == "direct":
+        # each obstacle cut adds at most one edge to the convex set
+        n_edges = len(harbor) + sum(1 for o in scenario.obstacles if o.kind == "known")
+        return DirectMethod(model, ocp_settings(scenario.planner, n_edges), harbor)
+    if name == "A":
+        return MethodA.from_scenario(scenario, model)
+    if name == "B":
+        return MethodB.from_scenario(scenario, model)
+    raise PlannerConfigError(f"planner.method {name!r} is not available; available: {', '.join(METHOD_NAMES)}")
