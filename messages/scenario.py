@@ -63,9 +63,10 @@ __all__ = [
     "with_overrides",
 ]
 
-METHODS = ("none", "direct", "A", "B")
+METHODS = ("none", "direct", "A", "B", "hybrid")
 """Planning methods ('none' = station keeping on the dock pose, no planner; direct = one OCP in the convex
-harbor, the baseline; A = tangential decomposition + switched OCP; B = road map + warm-started OCP)."""
+harbor, the baseline; A = tangential decomposition + switched OCP; B = road map + warm-started OCP; hybrid = A and
+B, switched on evidence of failure, planner/hybrid.py)."""
 CONTROL_MODES = ("dp", "open_loop")
 VESSEL_MODELS = ("milliampere", "northern_clipper")
 PLANT_INPUTS = ("thrusters", "tau_body", "tau_ned")

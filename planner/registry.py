@@ -9,6 +9,7 @@ in ``planner.base``):
 |          | harbor that holds the start (Martinsen et al. 2019)       |                      |                        |
 | A        | the decomposition region of the active waypoint (3.2.33) | the active waypoint  | shifted plan / line    |
 | B        | largest convex land-free set + obstacle ellipses (3.2.34)| the dock             | road-map line, shifted |
+| hybrid   | A, switched to B (and back) on evidence of failure (``planner.hybrid``)                                   |
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import numpy as np
 from .base import PlanningMethod, ocp_settings
 from .direct import DirectMethod
 from .errors import PlannerConfigError
+from .hybrid import HybridMethod, HybridSettings
 from .method_a.method import MethodA
 from .method_b.method import MethodB
 from .ocp.models import PlanningModel
@@ -24,7 +26,7 @@ from .ocp.models import PlanningModel
 __all__ = ["make_method", "METHOD_NAMES"]
 
 
-METHOD_NAMES = ("direct", "A", "B")
+METHOD_NAMES = ("direct", "A", "B", "hybrid")
 
 
 def make_method(scenario, model: PlanningModel) -> PlanningMethod:
@@ -39,4 +41,19 @@ def make_method(scenario, model: PlanningModel) -> PlanningMethod:
         return MethodA.from_scenario(scenario, model)
     if name == "B":
         return MethodB.from_scenario(scenario, model)
+    if name == "hybrid":
+        return HybridMethod(model, {"A": lambda: MethodA.from_scenario(scenario, model),
+                                    "B": lambda: MethodB.from_scenario(scenario, model)},
+                            hybrid_settings(scenario))
     raise PlannerConfigError(f"planner.method {name!r} is not available; available: {', '.join(METHOD_NAMES)}")
+
+
+def hybrid_settings(scenario) -> HybridSettings:
+    """The hybrid's triggers, scaled to the vessel and the planning period: a stall is no progress for six
+    planning periods (at least 60 s); "near the dock" is one hull length (at least 3 m)."""
+    from fmus.params import load_vessel
+
+    hull = np.asarray(load_vessel(scenario.vessel.model).hull, dtype=float)
+    length = float(np.ptp(hull[:, 0]))
+    return HybridSettings(stall_s=max(60.0, 6.0 * scenario.planner.period_s), near_dock_m=max(3.0, length),
+                          progress_m=max(1.0, 0.2 * length))
