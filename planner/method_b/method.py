@@ -366,6 +366,24 @@ class MethodB(PlanningMethod):
             self._scales[ob.id] = float(k)
         return out, warnings
 
+    def _ellipses_on_route(self, waypoints, x0: np.ndarray, ellipses, statics) -> list[int]:
+        """The obstacles whose (scaled) ellipse covers part of the road map's route ahead of the vessel: the
+        route runs through free water, but the OCP keeps the hull points outside every ellipse, so a covered stretch
+        (two wall pieces' ellipses overlapping across a gap the hull fits through) is closed to it (issue 14)."""
+        pts = np.asarray(waypoints, dtype=float)
+        if len(pts) < 2 or not ellipses:
+            return []
+        # from the waypoint nearest the vessel on, sampled every quarter of the hull's width
+        i0 = int(np.argmin(np.hypot(*(pts - x0[:2]).T)))
+        pts = np.vstack([x0[:2], pts[i0 + 1:]]) if i0 + 1 < len(pts) else pts[-2:]
+        step = max(0.05, 0.5 * self.half_width)
+        samples = [pts[0]]
+        for a, b in zip(pts[:-1], pts[1:]):
+            n = max(1, int(math.ceil(float(np.hypot(*(b - a))) / step)))
+            samples.extend(a + (b - a) * (j / n) for j in range(1, n + 1))
+        samples = np.asarray(samples)
+        return [int(ob.id) for ob, e in zip(statics, ellipses) if float(np.min(e.level(samples))) < 1.0]
+
     def _guess_kind(self, t: float) -> str:
         """The warm start of this solve: "roadmap" (the straight-line guess: first solve, after a map change, after
         a failed solve or an expired plan) or "shifted" (the previous plan moved on, after a success). A failed
@@ -438,6 +456,9 @@ class MethodB(PlanningMethod):
         self._need_guess = False
 
         ellipses, warnings = self._scaled_ellipses(statics, x0, dock)
+        closing = self._ellipses_on_route(rm.waypoints, x0, ellipses, statics)
+        if closing:  # evidence for the hybrid method: the road map's passage is closed to the OCP
+            info["ellipses_block_route"] = closing
         ocp = self._get_ocp(len(polygon_halfspaces(self.s_set)[1]), len(ellipses))
         weights = self._slack_weights(ocp, x0, dock)
         moving = self.dynamic.spatial(t, x0, world, t + ocp.times, self.previous) or None
