@@ -367,9 +367,10 @@ class MethodB(PlanningMethod):
         return out, warnings
 
     def _ellipses_on_route(self, waypoints, x0: np.ndarray, ellipses, statics) -> list[int]:
-        """The obstacles whose (scaled) ellipse covers part of the road map's route ahead of the vessel: the
-        route runs through free water, but the OCP keeps the hull points outside every ellipse, so a covered stretch
-        (two wall pieces' ellipses overlapping across a gap the hull fits through) is closed to it (issue 14)."""
+        """The obstacles whose (scaled) ellipses overlap across the road map's route ahead of the vessel: the route
+        runs through free water between them, but the OCP keeps the hull points outside every ellipse, so a stretch
+        covered by two ellipses at once (two wall pieces' ellipses closing a gap the hull fits through) is closed to
+        it (issue 14). One ellipse over the route is not evidence: the OCP can swing around it."""
         pts = np.asarray(waypoints, dtype=float)
         if len(pts) < 2 or not ellipses:
             return []
@@ -382,7 +383,9 @@ class MethodB(PlanningMethod):
             n = max(1, int(math.ceil(float(np.hypot(*(b - a))) / step)))
             samples.extend(a + (b - a) * (j / n) for j in range(1, n + 1))
         samples = np.asarray(samples)
-        return [int(ob.id) for ob, e in zip(statics, ellipses) if float(np.min(e.level(samples))) < 1.0]
+        inside = np.array([e.level(samples) < 1.0 for e in ellipses])  # (ellipses, samples)
+        closed = inside.sum(axis=0) >= 2  # a sample inside two ellipses: they overlap across the route
+        return sorted(int(ob.id) for ob, row in zip(statics, inside) if np.any(row & closed))
 
     def _guess_kind(self, t: float) -> str:
         """The warm start of this solve: "roadmap" (the straight-line guess: first solve, after a map change, after
