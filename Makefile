@@ -36,11 +36,15 @@ demo: fmus
 	done
 	@$(PY) -m orchestrator.report runs/demo $(addprefix runs/demo-,$(DEMOS))
 
+# The unit tests (CPU only, no processes, no wall-clock bounds) on two pytest-xdist workers; then the integration
+# tests one at a time, so their runs and watchdogs never compete with each other for the two cores.
 test: fmus
-	$(PY) -m pytest $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 tests/unit $(PYTEST_ARGS)
+	$(PY) -m pytest tests/integration $(PYTEST_ARGS)
 
 test-fast: fmus
-	$(PY) -m pytest -m "not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 -m "not slow" tests/unit $(PYTEST_ARGS)
+	$(PY) -m pytest -m "not slow" tests/integration $(PYTEST_ARGS)
 
 clean:
 	rm -rf build runs
