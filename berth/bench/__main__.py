@@ -9,7 +9,8 @@
     berth bench harbors --vessel milliampere --harbors 10 --out harbors.png
 
 Exit status: 0 the sweep ran (whatever the runs' outcomes: they are its results), 2 bad options (nothing run),
-130 interrupted (the finished runs are in results.jsonl; the same command resumes).
+3 some runs were interrupted by a signal from outside and are not recorded, 130 interrupted (the finished runs
+are in results.jsonl; the same command resumes, and runs what is missing).
 """
 from __future__ import annotations
 
@@ -107,12 +108,16 @@ def main(argv: list[str] | None = None) -> int:
     ok = sum(bool(r.get("success")) for r in outcome.rows)
     print(f"{outcome.ran} runs done, {outcome.skipped} already in {args.out / 'results.jsonl'} (of {outcome.total}); "
           f"{ok} of {len(outcome.rows)} recorded runs docked")
+    if outcome.incomplete:
+        print(f"{len(outcome.incomplete)} runs were interrupted from outside (a signal, not --timeout) and are not "
+              f"recorded: run the same command again to run them again ({', '.join(outcome.incomplete[:3])})",
+              file=sys.stderr)
     if outcome.interrupted:
         print("interrupted: run the same command again to resume", file=sys.stderr)
         return 130
     if not args.no_report and outcome.rows:
-        return _report(args.out)
-    return 0
+        _report(args.out)
+    return 3 if outcome.incomplete else 0
 
 
 if __name__ == "__main__":

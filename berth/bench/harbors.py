@@ -52,7 +52,8 @@ ROOT = Path(__file__).resolve().parents[2]
 CLASSES = ("open", "blocked", "cluttered", "wall", "trap")
 VESSELS = ("milliampere", "northern_clipper")
 MAX_ATTEMPTS = 200
-"""Draws tried per (vessel, class, seed) before giving up (measured: 1-3 are needed)."""
+"""Draws tried per (vessel, class, seed) before giving up (measured over seeds 0-199 of every class: the
+first draw is used for 1,998 of the 2,000 keys, the second for the other two)."""
 GAP_BEAMS = (1.3, 2.0)
 """The wall's gap, in hull beams."""
 MARGIN_BEAMS = 0.1
@@ -482,9 +483,11 @@ def generate(vessel: str, klass: str, seed: int) -> Harbor:
         out = _attempt(vessel, klass, seed, attempt)
         if isinstance(out, Harbor):
             return out
-        reasons[out.split(":")[-1].strip()[:80]] = reasons.get(out, 0) + 1
+        why = out.split(": ", 1)[-1][:80]
+        reasons[why] = reasons.get(why, 0) + 1
+    refused = "; ".join(f"{n} x {why}" for why, n in list(reasons.items())[:3])
     raise BenchError(f"no usable {klass} harbor for the {vessel} with seed {seed} in {MAX_ATTEMPTS} attempts "
-                     f"(refused: {', '.join(list(reasons)[:3])}); try another seed")
+                     f"(refused: {refused}); try another seed")
 
 
 def counts_per_class(classes: Sequence[str], total: int | None = None, per_class: int | None = None) -> dict[str, int]:

@@ -108,7 +108,8 @@ def markdown_table(groups: Sequence[dict], klass: str | None = "all") -> str:
     for g in groups:
         if klass is not None and g["class"] != klass:
             continue
-        rate = "–" if g["success_rate"] is None else f"{100 * g['success_rate']:.0f} % ({round(g['success_rate'] * g['runs'])}/{g['runs']})"
+        ok = round((g["success_rate"] or 0.0) * g["runs"])
+        rate = "–" if g["success_rate"] is None else f"{100 * g['success_rate']:.0f} % ({ok}/{g['runs']})"
         cells = (g["vessel"], g["class"], g["method"], str(g["runs"]), rate, str(g["collisions"]),
                  _fmt(g["dock_time_median_s"]), _fmt(g["path_length_median_m"]),
                  f"{_fmt(g['min_clearance_min_m'], 2)} / {_fmt(g['min_clearance_median_m'], 2)}",

@@ -137,6 +137,10 @@ class BenchOutcome:
     skipped: int
     total: int
     interrupted: bool = False
+    """The sweep itself was interrupted (KeyboardInterrupt)."""
+    incomplete: list[str] = field(default_factory=list)
+    """Run folders of runs that a signal from outside interrupted (not their ``timeout_s``): not recorded, so
+    the next run of the sweep runs them again."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -201,8 +205,9 @@ def _finite(v: Any) -> Any:
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """Run one job with ``berth.api.run`` and return its record (plain data). Runs wherever it is called: in a
     pool process, on a Dask worker. A run that cannot start (a scenario or plant the run refuses) is a record
-    with ``exit_reason`` ``bad_input`` and the message in ``error``; only an interrupt (KeyboardInterrupt)
-    escapes, so an interrupted sweep records nothing for that run and runs it again when resumed."""
+    with ``exit_reason`` ``bad_input`` and the message in ``error``. A run interrupted by a signal from outside
+    (before its ``timeout_s``) comes back with ``final`` False, and is not recorded; a KeyboardInterrupt here
+    escapes. Either way the sweep runs that key again when resumed."""
     import numpy as np
 
     from berth import api
@@ -247,6 +252,9 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     except (FileNotFoundError, AssertionError, ValueError) as exc:  # no (or an empty) trajectory
         rec.update(path_length_m=None, min_clearance_m=None, trajectory_error=str(exc).splitlines()[0])
     rec["wall_time_s"] = time.monotonic() - t0
+    timeout = job.get("timeout_s")
+    if r.exit_reason == "interrupted" and (timeout is None or rec["wall_time_s"] < timeout):
+        rec["final"] = False  # a signal from outside, not the run's own time limit: not a result, run it again
     return {k: _finite(v) for k, v in rec.items()}
 
 
@@ -376,7 +384,12 @@ def run_bench(cfg: BenchConfig, stream=None) -> BenchOutcome:
     progress = _Progress(len(jobs), done_rows, stream)
     new: list[dict] = []
 
+    incomplete: list[dict] = []
+
     def done(row: dict) -> None:
+        if row.get("final") is False:
+            incomplete.append(row)
+            return
         sink.write(row)
         new.append(row)
         progress.update(row)
@@ -411,4 +424,4 @@ def run_bench(cfg: BenchConfig, stream=None) -> BenchOutcome:
         progress.close()
         sink.close()
     return BenchOutcome(rows=read_results(out), ran=len(new), skipped=len(jobs) - len(todo), total=len(jobs),
-                        interrupted=interrupted)
+                        interrupted=interrupted, incomplete=[r["run_dir"] for r in incomplete])
