@@ -161,6 +161,9 @@ def _figure(groups: Sequence[dict], rows: Sequence[dict], path: Path) -> None:
             ax.set_title(f"{vessel}: {label}")
             if key == "success_rate":
                 ax.set_ylim(0, 1.05)
+            else:  # whole runs, from 0 (a sweep without a collision keeps a readable axis)
+                ax.set_ylim(0, max([1.0] + [float(g[key] or 0) for g in vg]) * 1.1)
+                ax.yaxis.get_major_locator().set_params(integer=True)
             ax.legend(title="method", fontsize=8)
             ax.grid(axis="y", alpha=0.3)
         ax = axes[vi][2]
