@@ -202,6 +202,10 @@ def _finite(v: Any) -> Any:
     return v
 
 
+STEP_TIMEOUT_S = 300.0
+"""The step watchdog of a bench run (s of wall time per step; the scenarios' own is 30 s)."""
+
+
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
     """Run one job with ``berth.api.run`` and return its record (plain data). Runs wherever it is called: in a
     pool process, on a Dask worker. A run that cannot start (a scenario or plant the run refuses) is a record
@@ -224,9 +228,12 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     try:
         sc = scenario_from_dict(job["scenario"], f"bench:{job['name']}")
         run_dir.mkdir(parents=True, exist_ok=True)
+        # a lockstep run's outcome does not depend on wall time: the step watchdog only has to tell a hung solve
+        # from a slow one on a loaded machine (several runs at once, a method's expensive first solve)
         r = api.run(sc, method=job["method"], max_time_s=job.get("max_time_s"), out_dir=run_dir,
                     run_id=job["run_id"], stdout=run_dir / "console.log", timeout_s=job.get("timeout_s"),
-                    fmu_dir=fmu_dir)
+                    fmu_dir=fmu_dir, overrides={"run": {"step_timeout_s": max(sc.run.step_timeout_s,
+                                                                               STEP_TIMEOUT_S)}})
     except (ScenarioError, api.RunSetupError, api.PlantConfigError, OSError) as exc:
         rec.update(success=False, docked=False, collided=False, exit_code=api.EXIT_BAD_INPUT,
                    exit_reason="bad_input", error=str(exc), wall_time_s=time.monotonic() - t0)
