@@ -9,8 +9,10 @@ from the same state, when the active one shows, from evidence:
 1. **no path**: its outcome reports ``no_path`` (the route or road map does not connect the vessel to the dock);
 2. **repeated failed solves**: ``failed_solves`` consecutive solves that did not converge (2 by default; a hold
    while a moving obstacle passes is a decision, not a failure);
-3. **no progress**: the vessel got no closer to the dock (by ``progress_m``) for ``stall_s`` of sim time while
-   more than ``near_dock_m`` away (method A in clutter: converged solves, the hull never entering the next overlap);
+3. **no progress**: the vessel's pose error (distance to the dock plus half a hull length times the heading
+   error) fell by less than ``progress_m`` in ``stall_s`` of sim time, outside the dock's tolerances (method A in
+   clutter: converged solves, the hull never entering the next overlap, resting metres from the dock and across
+   it);
 4. **B's ellipses close the passage**: method B reports that an obstacle ellipse covers part of its road map's
    route (its ``ellipses_block_route`` info), the failure of B in narrow gaps.
 
@@ -42,10 +44,14 @@ class HybridSettings:
     failed_solves: int = 2
     """Consecutive unconverged solves (or hold plans) that switch."""
     stall_s: float = 60.0
-    """Sim time without ``progress_m`` of progress towards the dock that switches."""
+    """Sim time without ``progress_m`` of progress towards the dock pose that switches."""
     progress_m: float = 1.0
-    near_dock_m: float = 3.0
-    """Within this distance of the dock a slow final approach is not a stall."""
+    """Progress is measured on the pose error d + (L/2)·|Δψ| (m): the distance to the dock plus the heading error
+    as the arc the hull's ends sweep (L = ``hull_length_m``), so a hull parked near the dock but across it stalls."""
+    hull_length_m: float = 5.0
+    dock_tolerance_m: float = 0.5
+    dock_tolerance_deg: float = 5.0
+    """Within the dock's tolerances the vessel is holding to dock, not stalling."""
     max_switches: int = 3
 
 
@@ -94,7 +100,7 @@ class HybridMethod(PlanningMethod):
             old = self.active
             self.active = self.other
             self._reset_evidence(t, x0, world)
-            switch = {"t": t, "from": old, "to": self.active, "reason": reason[0], "evidence": reason[1]}
+            switch = {"at_s": t, "from": old, "to": self.active, "reason": reason[0], "evidence": reason[1]}
             self.switches.append(switch)
             new = self._plan_active(t, x0, world)
             new.events[:0] = [*out.events, ("method_switch", f"hybrid: {old} -> {self.active}: {reason[1]}", switch)]
@@ -111,8 +117,16 @@ class HybridMethod(PlanningMethod):
             self._failed += 1
         return out
 
+    def _errors(self, x0: np.ndarray, world: World) -> tuple[float, float]:
+        """(distance to the dock, heading error in rad)."""
+        dock = np.asarray(world.dock, dtype=float)
+        d = float(np.hypot(*(x0[:2] - dock[:2])))
+        return d, abs(math.remainder(float(x0[2] - dock[2]), 2 * math.pi))
+
     def _distance(self, x0: np.ndarray, world: World) -> float:
-        return float(np.hypot(*(x0[:2] - np.asarray(world.dock, dtype=float)[:2])))
+        """The pose error (m) progress is measured on (``HybridSettings.progress_m``)."""
+        d, dpsi = self._errors(x0, world)
+        return d + 0.5 * self.options.hull_length_m * dpsi
 
     def _reset_evidence(self, t: float, x0: np.ndarray, world: World) -> None:
         self._failed = 0
@@ -134,9 +148,12 @@ class HybridMethod(PlanningMethod):
         if self._failed >= o.failed_solves:
             return "failed_solves", (f"{self.active}: {self._failed} consecutive solves failed "
                                      f"(last status {res.status})")
-        if d > o.near_dock_m and t - self._best_t >= o.stall_s:
-            return "stall", (f"{self.active}: no progress towards the dock for {t - self._best_t:.0f} s "
-                             f"({d:.1f} m away, best {self._best_d:.1f} m)")
+        dist, dpsi = self._errors(x0, world)
+        docking = dist <= o.dock_tolerance_m and math.degrees(dpsi) <= o.dock_tolerance_deg
+        if not docking and t - self._best_t >= o.stall_s:
+            return "stall", (f"{self.active}: no progress towards the dock pose for {t - self._best_t:.0f} s "
+                             f"({dist:.1f} m and {math.degrees(dpsi):.0f} deg off; pose error {d:.1f} m, best "
+                             f"{self._best_d:.1f} m)")
         return None
 
     def wants_replan(self, t: float, x0: np.ndarray, world: World) -> bool:

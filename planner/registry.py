@@ -49,11 +49,12 @@ def make_method(scenario, model: PlanningModel) -> PlanningMethod:
 
 
 def hybrid_settings(scenario) -> HybridSettings:
-    """The hybrid's triggers, scaled to the vessel and the planning period: a stall is no progress for six
-    planning periods (at least 60 s); "near the dock" is one hull length (at least 3 m)."""
+    """The hybrid's triggers, scaled to the vessel, the planning period and the dock: a stall is no progress for
+    six planning periods (at least 60 s), of max(1 m, a fifth of the hull length) on the pose error."""
     from fmus.params import load_vessel
 
     hull = np.asarray(load_vessel(scenario.vessel.model).hull, dtype=float)
     length = float(np.ptp(hull[:, 0]))
-    return HybridSettings(stall_s=max(60.0, 6.0 * scenario.planner.period_s), near_dock_m=max(3.0, length),
-                          progress_m=max(1.0, 0.2 * length))
+    return HybridSettings(stall_s=max(60.0, 6.0 * scenario.planner.period_s), progress_m=max(1.0, 0.2 * length),
+                          hull_length_m=length, dock_tolerance_m=scenario.dock.position_tolerance_m,
+                          dock_tolerance_deg=scenario.dock.heading_tolerance_deg)

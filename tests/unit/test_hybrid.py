@@ -52,7 +52,7 @@ def hybrid(a_script, b_script, **opts):
         return build
 
     h = HybridMethod(MODEL, {"A": factory("A", a_script), "B": factory("B", b_script)},
-                     HybridSettings(**{"stall_s": 60.0, "near_dock_m": 3.0, "progress_m": 1.0, **opts}))
+                     HybridSettings(**{"stall_s": 60.0, "progress_m": 1.0, "hull_length_m": 5.0, **opts}))
     return h, made
 
 
@@ -93,11 +93,15 @@ def test_no_progress_for_the_stall_time_switches_but_not_near_the_dock():
     h, made = hybrid(["ok"] * 20, ["ok"] * 20)
     for k in range(7):  # parked 40 m from the dock: a stall after 60 s
         h.plan(10.0 * k, x_at(42.0), WORLD)
-    assert [s["reason"] for s in h.switches] == ["stall"] and h.switches[0]["t"] == 60.0
+    assert [s["reason"] for s in h.switches] == ["stall"] and h.switches[0]["at_s"] == 60.0
     h2, _ = hybrid(["ok"] * 20, [])
-    for k in range(10):  # the slow final approach within 3 m is not a stall
-        h2.plan(10.0 * k, np.array([4.0, 30.0, 1.57, 0, 0, 0]), WORLD)
+    for k in range(10):  # holding within the dock's tolerances is docking, not a stall
+        h2.plan(10.0 * k, np.array([2.6, 30.1, 1.6, 0, 0, 0]), WORLD)
     assert h2.switches == []
+    h3, _ = hybrid(["ok"] * 20, ["ok"] * 20)
+    for k in range(7):  # 3.3 m from the dock but across it (A in clutter, issue 14): a stall
+        h3.plan(10.0 * k, np.array([5.6, 30.0, 3.14, 0, 0, 0]), WORLD)
+    assert [s["reason"] for s in h3.switches] == ["stall"]
 
 
 def test_switches_are_bounded():
