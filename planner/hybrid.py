@@ -9,10 +9,11 @@ from the same state, when the active one shows, from evidence:
 1. **no path**: its outcome reports ``no_path`` (the route or road map does not connect the vessel to the dock);
 2. **repeated failed solves**: ``failed_solves`` consecutive solves that did not converge (2 by default; a hold
    while a moving obstacle passes is a decision, not a failure);
-3. **no progress**: the vessel's pose error (distance to the dock plus half a hull length times the heading
-   error) fell by less than ``progress_m`` in ``stall_s`` of sim time, outside the dock's tolerances (method A in
-   clutter: converged solves, the hull never entering the next overlap, resting metres from the dock and across
-   it);
+3. **at rest short of the dock**: for ``stall_s`` of sim time the vessel moved less than ``progress_m`` and its
+   pose error (distance to the dock plus half a hull length times the heading error) fell by less than
+   min(``progress_m``, a fifth of it), outside the dock's tolerances (method A in clutter: converged solves, the
+   hull never entering the next overlap, resting metres from the dock and across it; B resting against a wall). A
+   detour that leads away from the dock is motion, not a stall;
 4. **B's ellipses close the passage**: method B reports that an obstacle ellipse covers part of its road map's
    route (its ``ellipses_block_route`` info), the failure of B in narrow gaps.
 
@@ -75,6 +76,7 @@ class HybridMethod(PlanningMethod):
         self._failed = 0
         self._best_d = math.inf
         self._best_t: float | None = None
+        self._anchor: np.ndarray | None = None
         self._time_in = {name: 0.0 for name in factories}
         self._last_t: float | None = None
 
@@ -132,6 +134,7 @@ class HybridMethod(PlanningMethod):
         self._failed = 0
         self._best_d = self._distance(x0, world)
         self._best_t = t
+        self._anchor = x0[:2].copy()
 
     def _trigger(self, t: float, x0: np.ndarray, world: World, out: PlanOutcome) -> tuple[str, str] | None:
         """(trigger, evidence) if the active method failed by the module docstring's rules, else None."""
@@ -139,8 +142,12 @@ class HybridMethod(PlanningMethod):
         kinds = [e[0] for e in out.events]
         res = out.result
         d = self._distance(x0, world)
-        if self._best_t is None or d < self._best_d - o.progress_m:
-            self._best_d, self._best_t = min(d, self._best_d), t
+        # the stall window restarts whenever the vessel moves (a detour is not a stall) or gets closer to the
+        # dock pose (by progress_m, or a fifth of the error left: the final approach is slow)
+        moved = self._anchor is None or float(np.hypot(*(x0[:2] - self._anchor))) >= o.progress_m
+        closer = d < self._best_d - min(o.progress_m, 0.2 * self._best_d)
+        if self._best_t is None or moved or closer:
+            self._best_d, self._best_t, self._anchor = d, t, x0[:2].copy()
         if "no_path" in kinds or res.status == "no_path":
             return "no_path", f"{self.active} found no path to the dock"
         if out.info.get("ellipses_block_route"):
@@ -151,9 +158,8 @@ class HybridMethod(PlanningMethod):
         dist, dpsi = self._errors(x0, world)
         docking = dist <= o.dock_tolerance_m and math.degrees(dpsi) <= o.dock_tolerance_deg
         if not docking and t - self._best_t >= o.stall_s:
-            return "stall", (f"{self.active}: no progress towards the dock pose for {t - self._best_t:.0f} s "
-                             f"({dist:.1f} m and {math.degrees(dpsi):.0f} deg off; pose error {d:.1f} m, best "
-                             f"{self._best_d:.1f} m)")
+            return "stall", (f"{self.active}: at rest short of the dock pose for {t - self._best_t:.0f} s "
+                             f"({dist:.1f} m and {math.degrees(dpsi):.0f} deg off; pose error {d:.1f} m)")
         return None
 
     def wants_replan(self, t: float, x0: np.ndarray, world: World) -> bool:
