@@ -36,15 +36,16 @@ demo: fmus
 	done
 	@$(PY) -m orchestrator.report runs/demo $(addprefix runs/demo-,$(DEMOS))
 
-# The unit tests (CPU only, no processes, no wall-clock bounds) on two pytest-xdist workers; then the integration
-# tests one at a time, so their runs and watchdogs never compete with each other for the two cores.
+# Two pytest-xdist workers for every test whose outcome does not depend on wall time (unit tests, lockstep runs:
+# their trajectories are the same on a loaded machine); then the `serial` ones (watchdogs, signals, timeouts, and
+# the tests that run their own pool) one at a time, so nothing competes with them for the two cores.
 test: fmus
-	$(PY) -m pytest -n 2 tests/unit $(PYTEST_ARGS)
-	$(PY) -m pytest tests/integration $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 -m "not serial" $(PYTEST_ARGS)
+	$(PY) -m pytest -m serial $(PYTEST_ARGS)
 
 test-fast: fmus
-	$(PY) -m pytest -n 2 -m "not slow" tests/unit $(PYTEST_ARGS)
-	$(PY) -m pytest -m "not slow" tests/integration $(PYTEST_ARGS)
+	$(PY) -m pytest -n 2 -m "not serial and not slow" $(PYTEST_ARGS)
+	$(PY) -m pytest -m "serial and not slow" $(PYTEST_ARGS)
 
 clean:
 	rm -rf build runs

@@ -16,7 +16,7 @@ import pytest
 from berth.bench.__main__ import main
 from berth.bench.runner import read_results
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.serial]
 
 DETERMINISTIC = ("success", "docked", "collided", "exit_reason", "exit_code", "dock_time_s", "sim_time_s",
                  "path_length_m", "min_clearance_m", "min_clearance_against", "final_position_error_m",

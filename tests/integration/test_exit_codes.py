@@ -18,7 +18,7 @@ from orchestrator.run import EXIT_NOT_REACHED, EXIT_REACHED
 
 from _berth import ROOT, berth, write_scenario
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.serial]
 
 RUNS = 20
 PARALLEL = 2

@@ -28,7 +28,7 @@ from messages.errors import ScenarioError
 from plant.errors import PlantConfigError
 from _berth import ROOT, berth, explain, run_once, summary, wait_for_text, write_scenario
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 HOLD = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 ROGUE_RUN_S = 20.0

@@ -12,7 +12,7 @@ import pytest
 from _berth import ROOT, berth, read_recording, summary, write_scenario
 from plants.holding import build_holding_plant
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 HOLD = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 TIMEOUT_S = 3.0

@@ -22,7 +22,7 @@ from messages.types import Event, ThrusterCommand
 
 from _berth import ROOT, berth as berth_cli, berth_popen, wait_for_text
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 DOCK = ROOT / "scenarios" / "milliampere_open_harbor.toml"
 SIM_S = 25.0

@@ -14,7 +14,7 @@ from plant.errors import PlantConfigError
 from _berth import (ROOT, berth, berth_popen, explain, read_recording, run_once, scalar_series, summary, trajectory,
                     wait_for_text, write_scenario)
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 MILLI = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 CLIPPER = ROOT / "scenarios" / "clipper_station_keeping.toml"

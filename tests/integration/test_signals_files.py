@@ -19,7 +19,7 @@ import pytest
 from _berth import (ROOT, berth, berth_popen, read_recording, scalar_series, summary, trajectory, wait_for_text,
                     write_scenario)
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 MILLI = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 PARTIAL = ROOT / "scenarios" / "milliampere_partial_map.toml"  # controller, planner and sensor

@@ -16,7 +16,7 @@ import pytest
 import berth
 from _berth import ROOT, berth as berth_cli
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.serial]
 
 HIL = ROOT / "examples" / "hil"
 SK = ROOT / "scenarios" / "milliampere_station_keeping.toml"
