@@ -680,7 +680,6 @@ class SystemPlant:
             multiples[c.name] = m
         order = list(master.order) or names
         self.comps = [_Comp(s.component(n), multiples[n], i) for i, n in enumerate(order)]
-        by_name = {c.name: c for c in self.comps}
         # the output cache: every real output of every component, in order
         n = 0
         for c in self.comps:

@@ -81,21 +81,10 @@ def fmus(tmp_path_factory):
 
 
 @pytest.fixture
-def opened(tmp_path):
-    """``opened(path, **parameters_and_initial_inputs)``: a started ``Plant``, closed after the test."""
-    plants = []
-
-    def _open(path, start=True, **values):
-        plant = Plant(path, tmp_path / f"fmu{len(plants)}", name=f"c{len(plants)}")
-        plants.append(plant)
-        return plant.start(**values) if start else plant
-
-    yield _open
-    for plant in plants:
-        try:
-            plant.close()
-        except FMICallException:
-            pass
+def opened(open_plant):
+    """``opened(path, **parameters_and_initial_inputs)``: a started ``Plant``, closed after the test (the
+    integration suite's ``open_plant``)."""
+    return open_plant
 
 
 def test_built_by_default_and_valid(fmus):
