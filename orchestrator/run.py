@@ -464,8 +464,8 @@ class _Run:
         self.schedule = EventSchedule(sc.events, self.h)
         """The scenario's events by step (``plant.events``)."""
         self.plant_channels: list[tuple[str, str, int]] | None = None
-        """What is recorded under plant/<component>/<variable>: (entity, source, index) with source eta | nu |
-        feedback | extra (set from the first sample)."""
+        """What is recorded under plant/<component>/<variable>: (entity, PlantOutputs field, index or name), the
+        field eta | nu (index) or feedback | extras (name); set from the first sample."""
         self.command_entities: list[str] = []
         """plant/<component>/<input> of each command role, for a system (the command as the component gets it)."""
 
@@ -581,25 +581,17 @@ class _Run:
                 for j, role in enumerate(VELOCITY_ROLES):
                     chans.append((f"{ENTITY.plant}/{itf.ports[role].variable.replace('.', '/')}", "nu", j))
             for role in out.feedback:
-                chans.append((f"{ENTITY.plant}/{itf.ports[role].variable.replace('.', '/')}", f"feedback:{role}", 0))
+                chans.append((f"{ENTITY.plant}/{itf.ports[role].variable.replace('.', '/')}", "feedback", role))
             self.command_entities = [f"{ENTITY.plant}/{itf.ports[r].variable.replace('.', '/')}"
                                      for r in itf.commands]
         for name in out.extras:
-            chans.append((f"{ENTITY.plant}/{name.replace('.', '/')}", f"extra:{name}", 0))
+            chans.append((f"{ENTITY.plant}/{name.replace('.', '/')}", "extras", name))
         return chans
 
     def _plant_row(self, out) -> list[float]:
-        row = []
-        for _, src, j in self.plant_channels:
-            if src == "eta":
-                row.append(out.eta[j])
-            elif src == "nu":
-                row.append(out.nu[j])
-            elif src.startswith("feedback:"):
-                row.append(out.feedback.get(src[9:], math.nan))
-            else:
-                row.append(out.extras.get(src[6:], math.nan))
-        return row
+        """One sample of ``plant_channels``: (entity, PlantOutputs field, index or name)."""
+        return [getattr(out, src)[key] if src in ("eta", "nu") else getattr(out, src).get(key, math.nan)
+                for _, src, key in self.plant_channels]
 
     def apply_events(self) -> None:
         """The scenario's events due at this step, applied before the plant steps from it and recorded."""
