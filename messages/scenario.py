@@ -36,6 +36,7 @@ from .errors import ScenarioError
 __all__ = [
     "METHODS",
     "CONTROL_MODES",
+    "TERMINAL_CONDITIONS",
     "VesselConfig",
     "PortConfig",
     "HarborConfig",
@@ -68,6 +69,8 @@ METHODS = ("none", "direct", "A", "B", "hybrid")
 harbor, the baseline; A = tangential decomposition + switched OCP; B = road map + warm-started OCP; hybrid = A and
 B, switched on evidence of failure, planner/hybrid.py)."""
 CONTROL_MODES = ("dp", "open_loop")
+TERMINAL_CONDITIONS = ("auto", "rest", "free")
+"""Values of ``planner.terminal``: the condition on a plan's end state (``PlannerConfig.terminal``)."""
 VESSEL_MODELS = ("milliampere", "northern_clipper")
 PLANT_INPUTS = ("thrusters", "tau_body", "tau_ned")
 PLANT_OUTPUTS = ("eta_nu", "eta")
@@ -231,6 +234,10 @@ class PlannerConfig:
     constrain_collocation_points: bool = False
     """Also apply the spatial constraints at the collocation points, not only at the interval boundaries
     (tighter between samples for long intervals, about 2-3x the solve time)."""
+    terminal: str = "auto"
+    """The plan's end state: rest (the vessel at rest at the end of the horizon, so the part of a plan that is
+    executed always ends in a state the next plan can start from inside free water) | free (no condition) |
+    auto (rest when period_s >= horizon_s, i.e. when every plan is executed to its end, else free)."""
 
 
 @dataclass(frozen=True)
@@ -590,6 +597,7 @@ def _validate(sc: Scenario) -> Scenario:
     _choice(src, "run.pace", sc.run.pace, PACES)
     _choice(src, "run.plant", sc.run.plant, PLANT_PLACES)
     _choice(src, "planner.dynamic_obstacles", sc.planner.dynamic_obstacles, ("wait", "predict"))
+    _choice(src, "planner.terminal", sc.planner.terminal, TERMINAL_CONDITIONS)
     for key, value in (
         ("run.step_s", sc.run.step_s),
         ("run.max_time_s", sc.run.max_time_s),

@@ -77,7 +77,16 @@ def ocp_settings(planner_cfg, n_halfspaces: int) -> OCPSettings:
                        solver=planner_cfg.solver, max_halfspaces=max(3, int(n_halfspaces)),
                        margin_m=planner_cfg.margin_m, max_iter=planner_cfg.max_iterations,
                        max_cpu_time_s=planner_cfg.max_solve_time_s, slack_max=math.inf if planner_cfg.max_slack_m is None else planner_cfg.max_slack_m,
-                       spatial_at_collocation=planner_cfg.constrain_collocation_points)
+                       spatial_at_collocation=planner_cfg.constrain_collocation_points,
+                       terminal_rest=terminal_rest(planner_cfg))
+
+
+def terminal_rest(planner_cfg) -> bool:
+    """Whether a scenario's plans end at rest (``planner.terminal``): rest, or auto with period_s >= horizon_s
+    (each plan is then executed to its end, so its end state is where the next plan must start from)."""
+    if planner_cfg.terminal == "auto":
+        return planner_cfg.period_s >= planner_cfg.horizon_s
+    return planner_cfg.terminal == "rest"
 
 
 def wrap(a: float) -> float:

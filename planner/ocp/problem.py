@@ -602,6 +602,11 @@ class OCPSettings:
     it (measured: slack 1.7, vertices well inside); hard, such a problem converges around it or fails."""
     slack_max: float = math.inf
     """Upper bound on each slack (m)."""
+    terminal_rest: bool = False
+    """End the horizon at rest (nu_N = 0). When every plan is executed to its end (open loop, period = horizon),
+    this makes each plan end in a state the next one can start from inside free water: a plan that ends at
+    speed towards the quay leaves the next one no feasible way to stop (measured: Clipper, method B, a replan
+    3.6 m off the quay at 3.4 m/s infeasible, the ship ashore 1.2 s later)."""
     solver: str = "ipopt"
     """'ipopt' (MUMPS, AMD ordering; the default: converges on every case tried, detects infeasibility) or
     'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried and needs
@@ -1069,6 +1074,8 @@ class DockingOCP:
                 J += self.h * k_s * ca.sum1(Sk)
             Xk = Xn
             ix.append(add_var(Xn, x_lb_s, x_ub_s))
+        if st.terminal_rest:
+            add_con(Xk[3:6], 0.0, 0.0)
         SN = ca.SX.sym(f"s_{N}", ns)
         islack.append(add_var(SN, np.zeros(ns), np.full(ns, np.inf)))
         for row in spatial_rows(Xk * xs, [SN[i] for i in range(ns)], float(N)):
