@@ -49,12 +49,14 @@ def make_method(scenario, model: PlanningModel) -> PlanningMethod:
 
 
 def hybrid_settings(scenario) -> HybridSettings:
-    """The hybrid's triggers, scaled to the vessel, the planning period and the dock: a stall is no progress for
-    six planning periods (at least 60 s), of max(1 m, a fifth of the hull length) on the pose error."""
+    """The hybrid's triggers, scaled to the vessel, the planning period and the dock: a stall is no progress of
+    max(1 m, a fifth of the hull length) on the pose error for 60 s of sim time, or for two planning periods
+    where those are longer (a stall is seen at planning instants only, and two in a row confirm it: the Clipper
+    open loop plans every 250 s, and six periods, the earlier rule, outlasted its 2000 s runs)."""
     from fmus.params import load_vessel
 
     hull = np.asarray(load_vessel(scenario.vessel.model).hull, dtype=float)
     length = float(np.ptp(hull[:, 0]))
-    return HybridSettings(stall_s=max(60.0, 6.0 * scenario.planner.period_s), progress_m=max(1.0, 0.2 * length),
+    return HybridSettings(stall_s=max(60.0, 2.0 * scenario.planner.period_s), progress_m=max(1.0, 0.2 * length),
                           hull_length_m=length, dock_tolerance_m=scenario.dock.position_tolerance_m,
                           dock_tolerance_deg=scenario.dock.heading_tolerance_deg)

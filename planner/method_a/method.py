@@ -58,7 +58,7 @@ import numpy as np
 from ..base import PlanOutcome, PlanningMethod, ocp_settings
 from ..dynamic import DynamicPolicy, DynamicSettings, policy_from_scenario
 from ..errors import PlannerConfigError
-from ..geometry.polygons import clip_convex, points_in_halfspaces, rotation
+from ..geometry.polygons import clip_convex, hull_at_pose, points_in_halfspaces, rotation
 from ..ocp.models import PlanningModel
 from ..ocp.problem import DockingOCP, HalfSpaceConstraint, OCPResult, OCPSettings, hold_guess
 from ..world import World
@@ -160,6 +160,19 @@ def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "ex
                 psi_route = new
         goals.insert(0, goal)
     return goals
+
+
+def admit_pose(A: np.ndarray, b: np.ndarray, hull: np.ndarray, pose, margin: float) -> np.ndarray:
+    """Offsets ``b`` of a region's half-spaces ``A p <= b``, each moved out just enough that the hull at ``pose``
+    fits with the OCP's inward ``margin`` (m); rows it fits already keep their value exactly.
+
+    For the dock leg: the dock region holds the hull at the dock pose, but the margin can shrink it past the
+    pose (a dock 5 m off the quay, an obstacle's tangent passing 1.1 m from the hull there); the plan then
+    comes to rest short of the dock (measured: the Clipper 2.1 m off, 1000 s until the time limit). The dock
+    pose is where the scenario says the hull belongs, so on the dock leg the margin gives way on the rows the
+    dock pose needs, by what it needs (the hull still stays inside the region itself)."""
+    need = np.max(A @ hull_at_pose(hull, pose).T, axis=1) + margin
+    return np.where(need > b, need, b)
 
 
 def _fit(hull: np.ndarray, o, psi0: float, margin: float, step_deg: float):
@@ -355,6 +368,8 @@ class MethodA(PlanningMethod):
 
         goal = self._goals[j]
         A, b = route.waypoint_halfspaces[j]
+        if j == len(route.waypoints) - 1:
+            b = admit_pose(A, b, self.model.hull, goal, self.settings.margin_m)
         key = (self._route_id, j)
         warm = self._warm_start(t) if key == self._goal_key else None
         self._goal_key = key
