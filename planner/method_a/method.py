@@ -275,11 +275,19 @@ class MethodA(PlanningMethod):
         method = cls(model, settings, harbor, MethodASettings(open_loop=open_loop), dynamic)
         known = [np.asarray(o.polygon, dtype=float) for o in scenario.obstacles if o.kind == "known"]
         route = plan_region_path(harbor, known, model.hull, scenario.start.pose, scenario.dock.pose,
-                                 cost=method.options.cost)
+                                 cost=method.options.cost, fit_margin=method.fit_margin)
         if not route.no_path:
             for A, _ in route.waypoint_halfspaces:
                 method._ocp(len(A))
         return method
+
+    @property
+    def fit_margin(self) -> float:
+        """What an overlap must hold the hull with to be on a route (m): the OCP's margin plus the switching
+        margin, the room the intermediate goal pose needs (``waypoint_goals``). With less, the goal falls back to
+        the plain centroid, where the OCP cannot put the hull (measured: milliAmpere in clutter, an overlap that
+        held the hull with 0.05 m to spare, the vessel at rest 0.7 m short of it for 500 s)."""
+        return self.settings.margin_m + self.options.switch_margin_m
 
     # -- the OCPs ------------------------------------------------------------------------------------------------
     def _ocp(self, rows: int) -> DockingOCP:
@@ -296,7 +304,7 @@ class MethodA(PlanningMethod):
     # -- the route -----------------------------------------------------------------------------------------------
     def _search(self, t: float, pose: np.ndarray, world: World) -> None:
         self.route = plan_region_path(world.harbor, _static_obstacles(world), self.model.hull, pose, world.dock,
-                                      cost=self.options.cost)
+                                      cost=self.options.cost, fit_margin=self.fit_margin)
         self._route_id += 1
         self.searches += 1
         self._version = world.version

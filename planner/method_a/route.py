@@ -246,11 +246,14 @@ def region_overlaps(
     eps: float = 1e-6,
     headings=None,
     area_tol: float = 1e-6,
+    margin: float = 0.0,
 ) -> tuple[Overlap, ...]:
     """All overlaps of positive area (> ``area_tol`` m^2) between ``regions``, with weights and drop reasons.
 
     ``hull``: body-frame vertices (n, 2), metres. ``eps``: the constant of eq. 3.2.19. ``headings``: the
-    headings (rad) tried by the fit test, default every 5 degrees.
+    headings (rad) tried by the fit test, default every 5 degrees. ``margin`` (m): the fit test asks the hull to
+    fit with this much to spare on every edge (the planner's OCP margin plus the switching margin: an overlap
+    the hull fits only more tightly is one the OCP cannot put it in, so no waypoint may lie there).
     """
     v = as_vertices(hull)
     hull_area = abs(signed_area(v))
@@ -279,11 +282,12 @@ def region_overlaps(
         verts = np.asarray(poly, dtype=float)
         A, b = _halfspaces_ccw(poly)
         cx, cy, area = _centroid(poly)
-        fits = _hull_fits(v, poly, A, b, (cx, cy), r_out, w_min, headings)
+        fits = _hull_fits(v, poly, A, b - margin, (cx, cy), r_out, w_min + 2.0 * margin, headings)
         if w < 0.0:
             why = f"eq. 3.2.19 weight {w:.3g} < 0: overlap of {area:.3g} m^2 too small for a {hull_area:.3g} m^2 hull"
         elif not fits:
-            why = "the hull does not fit inside the overlap at any heading"
+            why = "the hull does not fit inside the overlap at any heading" + (
+                f" with {margin:.2f} m to spare" if margin > 0 else "")
         else:
             why = ""
         out.append(Overlap((i, j), verts, A, b, area, np.array([cx, cy]), float(w), bool(fits), why))
@@ -302,13 +306,15 @@ def plan_region_path(
     eps: float = 1e-6,
     headings=None,
     tol: float = 1e-6,
+    fit_margin: float = 0.0,
 ) -> RegionPlan:
     """Method A's route from ``eta0`` to the dock pose ``eta_d`` (thesis 3.2.3): regions, graph, A*, waypoints.
 
     ``harbor``/``obstacles``: polygons, metres (ignored when ``decomposition`` is given, e.g. to replan on
     the same map). ``hull``: body-frame vertices (n, 2). ``eta0``, ``eta_d``: [x, y, psi] (m, m, rad).
     ``cost``: see ``PathCost``. ``eps``: eq. 3.2.19 constant. ``headings``: fit-test headings (rad).
-    ``tol``: containment tolerance, metres. A blocked harbor is not an error: the result has
+    ``tol``: containment tolerance, metres. ``fit_margin``: an overlap is a graph edge only if the hull fits in
+    it with this much to spare (``region_overlaps``). A blocked harbor is not an error: the result has
     ``no_path=True`` and a ``reason``.
     """
     v = as_vertices(hull)
@@ -318,7 +324,7 @@ def plan_region_path(
     eta_d = _pose(eta_d, "eta_d")
     dec = decompose(harbor, obstacles) if decomposition is None else decomposition
     regions = dec.regions
-    overlaps = region_overlaps(regions, v, eps=eps, headings=headings)
+    overlaps = region_overlaps(regions, v, eps=eps, headings=headings, margin=fit_margin)
     hull_length = float(np.ptp(v[:, 0]))
     dw, wp_pen, ov_pen = cost.resolved(hull_length)
 
