@@ -1,0 +1,55 @@
+"""Method A and its OCP margin: the route keeps only overlaps the hull fits in with the margin to spare, and on the
+dock leg the margin gives way where the dock pose needs it (``admit_pose``), nowhere else."""
+import numpy as np
+
+from fmus.params import load_vessel
+from planner.method_a.decomposition import decompose
+from planner.method_a.route import plan_region_path
+
+from planner.geometry.polygons import hull_at_pose
+from planner.method_a.method import admit_pose
+from planner.ocp.problem import polygon_halfspaces
+
+HULL = np.array([[2.5, 0.0], [1.5, 1.0], [-2.5, 1.0], [-2.5, -1.0], [1.5, -1.0]])
+SQUARE = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0], [0.0, 20.0]])
+
+
+def test_rows_the_dock_pose_fits_keep_their_offset_exactly():
+    A, b = polygon_halfspaces(SQUARE)
+    out = admit_pose(A, b, HULL, [10.0, 10.0, 0.3], margin=0.5)
+    assert np.array_equal(out, b)
+
+
+def test_a_dock_closer_to_an_edge_than_the_margin_gets_exactly_the_room_it_needs():
+    A, b = polygon_halfspaces(SQUARE)
+    pose = np.array([10.0, 1.4, 0.0])  # the hull's side 0.4 m off the edge y = 0; margin 1 m
+    out = admit_pose(A, b, HULL, pose, margin=1.0)
+    changed = out != b
+    assert changed.sum() == 1
+    pts = hull_at_pose(HULL, pose)
+    # with the margin applied, the hull at the dock pose just fits, on every row
+    assert np.all(A @ pts.T <= (out - 1.0)[:, None] + 1e-12)
+    assert np.isclose(np.max(A[changed] @ pts.T), out[changed][0] - 1.0)
+    # and the room is only what the pose needs: 0.6 m on that row
+    assert np.isclose(out[changed][0] - b[changed][0], 0.6)
+
+
+def _rect(x0, y0, x1, y1):
+    return [[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+
+
+HARBOR = [[0, 0], [450, 0], [450, 250], [0, 250]]
+WALL = [_rect(200, -5, 240, 50), _rect(200, 62, 240, 120), _rect(200, 132, 240, 190), _rect(200, 202, 240, 255)]
+
+
+def test_a_route_needs_overlaps_that_hold_the_hull_with_the_fit_margin():
+    """12 m gaps and a 2.8 m beam: 4.6 m to spare on each side. A fit margin below that keeps the gaps, above it
+    drops them, and the dropped overlaps say with how much to spare the hull did not fit."""
+    hull = load_vessel("milliampere").hull
+    dec = decompose(HARBOR, WALL)
+    start, dock = [400.0, 125.0, np.pi], [12.0, 60.0, np.pi / 2]
+    loose = plan_region_path(HARBOR, WALL, hull, start, dock, decomposition=dec, fit_margin=4.5)
+    assert not loose.no_path
+    tight = plan_region_path(HARBOR, WALL, hull, start, dock, decomposition=dec, fit_margin=4.7)
+    assert tight.no_path
+    assert any("with 4.70 m to spare" in o.dropped for o in tight.overlaps)
