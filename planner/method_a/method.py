@@ -117,7 +117,7 @@ def default_margin(model: PlanningModel, open_loop: bool) -> float:
 
 
 def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "exit",
-                   step_deg: float = 5.0) -> list[np.ndarray]:
+                   step_deg: float = 5.0, switch_margin: float | None = None) -> list[np.ndarray]:
     """The goal pose [x, y, psi] of the OCP towards each waypoint of ``route`` (see the module docstring).
 
     The last is the dock pose. An intermediate goal lies in its overlap, at a heading at which the hull fits
@@ -125,7 +125,11 @@ def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "ex
     ``step_deg`` steps. Its position: ``goal_point = "centroid"`` the waypoint of thesis 3.2.3 (the overlap
     centroid) when the hull fits there, else the centroid of the positions where it fits; ``"exit"`` the
     position nearest the next goal, with the heading of the leg to it. Goals are made from the dock backwards,
-    so each ``exit`` goal knows the next one. If the hull fits nowhere with the margin, the plain waypoint.
+    so each ``exit`` goal knows the next one. With ``switch_margin`` given, an overlap the hull fits nowhere
+    with ``margin`` to spare is fitted with the largest margin, down to ``switch_margin``, that fits: the hull as
+    far inside as the overlap allows, so both regions' OCPs (whose margins are soft) can hold it there, and the
+    switching rule fires (the route keeps only overlaps that hold it with ``switch_margin``,
+    ``MethodA.fit_margin``). If the hull fits nowhere even so, the plain waypoint.
     """
     if goal_point not in GOAL_POINTS:
         raise PlannerConfigError(f"goal_point must be one of {GOAL_POINTS}, got {goal_point!r}")
@@ -136,8 +140,9 @@ def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "ex
         o = route.overlaps[route.path_overlaps[j]]
         nxt = goals[0]
         goal = wp.copy()
+        margins = (margin, margin if switch_margin is None else min(margin, switch_margin))
         if goal_point == "centroid":
-            found = _fit(route.hull, o, wp[2], margin, step_deg)
+            found = _fit_first(route.hull, o, wp[2], margins, step_deg)
             if found is not None:
                 psi, feasible, shrunk = found
                 inside = np.all(o.A @ wp[:2] <= shrunk + 1e-9)
@@ -145,7 +150,7 @@ def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "ex
         else:
             psi_route = wp[2]
             for _ in range(3):  # the heading depends on the point and the feasible set on the heading
-                found = _fit(route.hull, o, psi_route, margin, step_deg)
+                found = _fit_first(route.hull, o, psi_route, margins, step_deg)
                 if found is None:
                     break
                 psi, feasible, _ = found
@@ -173,6 +178,27 @@ def admit_pose(A: np.ndarray, b: np.ndarray, hull: np.ndarray, pose, margin: flo
     dock pose needs, by what it needs (the hull still stays inside the region itself)."""
     need = np.max(A @ hull_at_pose(hull, pose).T, axis=1) + margin
     return np.where(need > b, need, b)
+
+
+def _fit_first(hull: np.ndarray, o, psi0: float, margins: tuple[float, float], step_deg: float,
+               tol: float = 0.01):
+    """``_fit`` with ``margins[0]``, else with the largest margin in [margins[1], margins[0]] at which the hull fits
+    (bisection to ``tol`` m); None if it fits nowhere with ``margins[1]``."""
+    hi, lo = margins
+    found = _fit(hull, o, psi0, hi, step_deg)
+    if found is not None or lo >= hi:
+        return found
+    best = _fit(hull, o, psi0, lo, step_deg)
+    if best is None:
+        return None
+    while hi - lo > tol:
+        mid = 0.5 * (hi + lo)
+        f = _fit(hull, o, psi0, mid, step_deg)
+        if f is None:
+            hi = mid
+        else:
+            lo, best = mid, f
+    return best
 
 
 def _fit(hull: np.ndarray, o, psi0: float, margin: float, step_deg: float):
@@ -283,11 +309,13 @@ class MethodA(PlanningMethod):
 
     @property
     def fit_margin(self) -> float:
-        """What an overlap must hold the hull with to be on a route (m): the OCP's margin plus the switching
-        margin, the room the intermediate goal pose needs (``waypoint_goals``). With less, the goal falls back to
-        the plain centroid, where the OCP cannot put the hull (measured: milliAmpere in clutter, an overlap that
-        held the hull with 0.05 m to spare, the vessel at rest 0.7 m short of it for 500 s)."""
-        return self.settings.margin_m + self.options.switch_margin_m
+        """What an overlap must hold the hull with to be on a route (m): the switching margin, so that a goal pose
+        inside it exists at which the switching rule fires (``waypoint_goals``). In a tighter one the goal fell
+        back to the plain centroid, which the hull does not fit at (measured: milliAmpere in clutter, an overlap
+        that held the hull with 0.02 m to spare, the vessel at rest 0.7 m short of it for 500 s). Not the OCP's
+        margin too: that is soft, and a narrow gap the hull passes with slack (the Clipper through a 1.3-beam
+        gap, margin 3.5 m, slack up to 1 m) would be dropped."""
+        return self.options.switch_margin_m
 
     # -- the OCPs ------------------------------------------------------------------------------------------------
     def _ocp(self, rows: int) -> DockingOCP:
@@ -315,7 +343,7 @@ class MethodA(PlanningMethod):
             self._goals = []
             return
         self._goals = waypoint_goals(self.route, self.settings.margin_m + self.options.switch_margin_m,
-                                     self.options.resolved_goal_point)
+                                     self.options.resolved_goal_point, switch_margin=self.options.switch_margin_m)
         self.legs.append(_Leg(self._route_id, 0, t))
 
     def _outside_active_region(self, pose: np.ndarray) -> bool:

@@ -252,8 +252,8 @@ def region_overlaps(
 
     ``hull``: body-frame vertices (n, 2), metres. ``eps``: the constant of eq. 3.2.19. ``headings``: the
     headings (rad) tried by the fit test, default every 5 degrees. ``margin`` (m): the fit test asks the hull to
-    fit with this much to spare on every edge (the planner's OCP margin plus the switching margin: an overlap
-    the hull fits only more tightly is one the OCP cannot put it in, so no waypoint may lie there).
+    fit with this much to spare on every edge (method A asks for its switching margin: in a tighter overlap no
+    goal pose exists at which the switching rule fires).
     """
     v = as_vertices(hull)
     hull_area = abs(signed_area(v))
