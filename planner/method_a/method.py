@@ -171,11 +171,12 @@ def admit_pose(A: np.ndarray, b: np.ndarray, hull: np.ndarray, pose, margin: flo
     """Offsets ``b`` of a region's half-spaces ``A p <= b``, each moved out just enough that the hull at ``pose``
     fits with the OCP's inward ``margin`` (m); rows it fits already keep their value exactly.
 
-    For the dock leg: the dock region holds the hull at the dock pose, but the margin can shrink it past the
-    pose (a dock 5 m off the quay, an obstacle's tangent passing 1.1 m from the hull there); the plan then
-    comes to rest short of the dock (measured: the Clipper 2.1 m off, 1000 s until the time limit). The dock
-    pose is where the scenario says the hull belongs, so on the dock leg the margin gives way on the rows the
-    dock pose needs, by what it needs (the hull still stays inside the region itself)."""
+    Each leg's OCP keeps the hull ``margin`` inside its region, but the poses the leg must join may lie closer:
+    the dock (5 m off the quay, an obstacle's tangent passing 1.1 m from the hull there; the plan came to rest
+    2.1 m short, the Clipper for 1000 s until the time limit), and a goal in an overlap too narrow for the full
+    margin (a 1.3-beam gap: ``waypoint_goals`` fits the largest margin there is), which is the goal of one leg
+    and the start of the next. So on each leg the margin gives way on the rows those poses need, by what they
+    need, and nowhere else (the hull still stays inside the region itself)."""
     need = np.max(A @ hull_at_pose(hull, pose).T, axis=1) + margin
     return np.where(need > b, need, b)
 
@@ -404,8 +405,9 @@ class MethodA(PlanningMethod):
 
         goal = self._goals[j]
         A, b = route.waypoint_halfspaces[j]
-        if j == len(route.waypoints) - 1:
-            b = admit_pose(A, b, self.model.hull, goal, self.settings.margin_m)
+        b = admit_pose(A, b, self.model.hull, goal, self.settings.margin_m)
+        if j > 0:  # the leg starts where the previous one's goal put the hull
+            b = admit_pose(A, b, self.model.hull, self._goals[j - 1], self.settings.margin_m)
         key = (self._route_id, j)
         warm = self._warm_start(t) if key == self._goal_key else None
         self._goal_key = key
