@@ -13,8 +13,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-__all__ = ["hull_vertices", "clearance", "ContactMonitor", "describe_against", "DockMonitor", "wrap_angle",
-           "percentiles", "body_velocity"]
+__all__ = ["hull_vertices", "clearance", "MinClearance", "ErrorStats", "ContactMonitor", "describe_against",
+           "DockMonitor", "wrap_angle", "percentiles", "body_velocity"]
 
 
 def wrap_angle(a):
@@ -86,6 +86,72 @@ def clearance(times: np.ndarray, eta: np.ndarray, hull: np.ndarray, harbor: Poly
         for i in np.nonzero(closer)[0]:
             what[i] = f"obstacle[{k}]"
     return best, what
+
+
+class MinClearance:
+    """The least ``clearance`` of a trajectory given in chunks (as a run flushes it), when and against what.
+
+    A sample's clearance depends on that sample alone, and the first least one of the chunks is kept, so the
+    figures are those of ``clearance`` over the whole trajectory (its first ``argmin``), with no more of the
+    trajectory in memory than one chunk."""
+
+    def __init__(self, hull: np.ndarray, harbor: Polygon, obstacles=()):
+        self.hull, self.harbor, self.obstacles = hull, harbor, tuple(obstacles)
+        self.value: float | None = None
+        """Least clearance so far (m); None before the first sample."""
+        self.t: float | None = None
+        """Sim time of that sample (s)."""
+        self.against: str | None = None
+        """``land`` or ``obstacle[i]``."""
+        self.samples = 0
+
+    def update(self, times, eta) -> None:
+        """Feed the samples at ``times`` (N,) with poses ``eta`` (N, 3)."""
+        times = np.asarray(times, dtype=float)
+        if not len(times):
+            return
+        clear, what = clearance(times, np.asarray(eta, dtype=float), self.hull, self.harbor, self.obstacles)
+        i = int(np.argmin(clear))
+        c = float(clear[i])
+        # argmin over the whole: the first NaN if there is one, else the first least value
+        if self.value is None or c < self.value or (math.isnan(c) and not math.isnan(self.value)):
+            self.value, self.t, self.against = c, float(times[i]), what[i]
+        self.samples += len(times)
+
+
+class ErrorStats:
+    """Root mean square and largest magnitude per component of errors given in chunks, in constant memory.
+
+    The RMS is from a running sum of squares (per component, each chunk summed as ``np.mean`` sums): equal to
+    the RMS over all errors at once for one chunk, and to within rounding (a relative 1e-15 per chunk) over
+    several; the largest magnitude is exact."""
+
+    def __init__(self, names=("u", "v", "r")):
+        self.names = tuple(names)
+        self.count = 0
+        self._sumsq = [0.0] * len(self.names)
+        self._max = [0.0] * len(self.names)
+
+    def update(self, err) -> None:
+        """Feed errors ``err`` (N, len(names))."""
+        err = np.asarray(err, dtype=float).reshape(-1, len(self.names))
+        if not len(err):
+            return
+        for j in range(len(self.names)):
+            col = err[:, j]
+            self._sumsq[j] += np.sum(col ** 2)
+            self._max[j] = np.maximum(self._max[j], np.max(np.abs(col)))  # a NaN stays, as in np.max
+        self.count += len(err)
+
+    def rms(self) -> dict[str, float] | None:
+        if not self.count:
+            return None
+        return {n: float(np.sqrt(self._sumsq[j] / self.count)) for j, n in enumerate(self.names)}
+
+    def max_abs(self) -> dict[str, float] | None:
+        if not self.count:
+            return None
+        return {n: float(self._max[j]) for j, n in enumerate(self.names)}
 
 
 def describe_against(what: str | None, obstacles=()) -> str:

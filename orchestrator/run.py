@@ -31,6 +31,8 @@ import tempfile
 import threading
 import time
 import uuid
+from array import array
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -61,8 +63,8 @@ from plant.system import SystemPlant, is_system_file
 from . import SUPERVISED_ENV
 from .errors import CoSimError, PlantCrashedStarting, ParticipantLost, ParticipantStalled, PlantLost
 from .remote_plant import RemotePlant
-from .metrics import (ContactMonitor, DockMonitor, body_velocity, clearance, describe_against, hull_vertices,
-                      percentiles)
+from .metrics import (ContactMonitor, DockMonitor, ErrorStats, MinClearance, body_velocity, describe_against,
+                      hull_vertices, percentiles)
 from .supervisor import Supervisor, signal_name
 
 __all__ = ["RunOptions", "main", "EXIT_REACHED", "EXIT_NOT_REACHED", "EXIT_BAD_INPUT", "EXIT_FAILURE"]
@@ -78,6 +80,11 @@ RUN_ID_QUERY_S = 0.3
 DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 RESERVE_BYTES = 64 * 1024
 """Disk space a run keeps aside in its run directory (``.reserve``) so that a full disk still gets a summary."""
+KEPT_STEPS = 100
+"""Steps of the series kept at least behind the newest sample once flushed: the commands a late repeat is
+compared with (``_Run._accept``), the velocities a late observer estimate is paired with (``_Run.account``)."""
+REPLAY_CHUNK = 1000
+"""Rows of a dead orchestrator's journal that the post-mortem reads between two counts into the summary."""
 
 _log = logging.getLogger("berth.orchestrator")
 
@@ -184,24 +191,67 @@ class _Ignored:
             ev.setdefault("data", {})["count"] = self.counts[reason]
 
 
-class _Series:
-    """Per-step series kept for the summary and sent to Rerun in columns."""
+class _Tail:
+    """A per-step list indexed by step, of which only the steps from ``base`` on are kept: ``len`` is the number
+    of steps appended, an index or slice below ``base`` raises IndexError."""
+
+    __slots__ = ("base", "items")
 
     def __init__(self):
-        self.t: list[float] = []
-        self.eta: list[tuple] = []
-        self.nu: list[tuple] = []
-        self.u: list[list[float]] = []
+        self.base = 0
+        self.items: list = []
+
+    def __len__(self) -> int:
+        return self.base + len(self.items)
+
+    def append(self, value) -> None:
+        self.items.append(value)
+
+    def __getitem__(self, i):
+        if isinstance(i, slice):
+            lo, hi, step = i.indices(len(self))
+            if step != 1 or (lo < self.base and lo < hi):
+                raise IndexError(f"steps {lo}..{hi} of a tail kept from step {self.base}")
+            return self.items[lo - self.base:hi - self.base] if lo < hi else []
+        if i < 0:
+            i += len(self)
+        if not self.base <= i < len(self):
+            raise IndexError(f"step {i} of a tail kept from step {self.base} to {len(self) - 1}")
+        return self.items[i - self.base]
+
+    def drop_before(self, step: int) -> None:
+        n = min(step - self.base, len(self.items))
+        if n > 0:
+            del self.items[:n]
+            self.base += n
+
+
+class _Series:
+    """The per-step series of a run, by step, as far as they are still needed: the samples not yet flushed to the
+    recording, counted into the summary (``_Run.account``) or journaled, and KEPT_STEPS behind the newest (each
+    a ``_Tail``; ``_Run.flush_series`` drops the rest). Sent to Rerun in columns."""
+
+    def __init__(self):
+        self.t = _Tail()
+        self.eta = _Tail()
+        self.nu = _Tail()
+        self.u = _Tail()
         """Command applied from each sample to the next."""
-        self.plant: list[list[float]] = []
+        self.plant = _Tail()
         """Per sample: the values of ``_Run.plant_channels`` (a system's component outputs)."""
         self.sent = 0
         self.sent_u = 0
+        self.counted = 0
+        """The first ``counted`` samples are in the summary's running figures."""
 
     def add(self, t, eta, nu):
         self.t.append(t)
         self.eta.append(tuple(eta))
         self.nu.append(tuple(nu))
+
+    def drop_before(self, step: int) -> None:
+        for tail in (self.t, self.eta, self.nu, self.u, self.plant):
+            tail.drop_before(step)
 
 
 RECORDED = ".orchestrator-recorded"
@@ -223,7 +273,9 @@ def disk_full_message(name: str, out_dir: Path, what: str = "") -> str:
 
 class _Journal:
     """The trajectory and the events written as the run goes (one flushed line each), so that the launcher can
-    write the summary of a run whose orchestrator died (a segfault in an in-process FMU).
+    write the summary of a run whose orchestrator died (a segfault in an in-process FMU). At the end of the run
+    ``finish`` adds the samples not journaled yet (the last one, without a command): trajectory.csv is never
+    written again from memory.
 
     A full disk (ENOSPC, EDQUOT) while journaling raises ``DiskFull``, which ends the run: the journal keeps
     its complete lines (a cut-off last line is cut, a file with nothing in it removed) and writes nothing more.
@@ -236,6 +288,10 @@ class _Journal:
         """The file the disk filled up on (None: not full)."""
         self._traj = None
         self._events = None
+        self.rows = 0
+        """Rows of trajectory.csv written (complete lines)."""
+        self._cut: int | None = None
+        """A dead orchestrator's trajectory.csv is cut after this many bytes (its complete rows) by ``finish``."""
         self._reserve = out_dir / ".reserve"
         # keep: the launcher's post-mortem reads the journal of a dead orchestrator and writes no new one (it
         # uses the dead one's reserve)
@@ -267,6 +323,32 @@ class _Journal:
             self._traj.flush()
         except OSError as exc:
             self._failed(exc, self.traj_path.name, f" at t = {s.t[i]:.1f} s")
+        self.rows += 1
+
+    def resume(self, rows: int, end: int) -> None:
+        """The post-mortem: trajectory.csv holds ``rows`` complete rows in its first ``end`` bytes (what follows,
+        a line cut short, ``finish`` cuts)."""
+        self.rows, self._cut = rows, end
+
+    def finish(self, s: _Series) -> None:
+        """End trajectory.csv: the samples from ``rows`` on (their command, where not known, empty), flushed to
+        disk. A file never started gets its header; on a full disk the complete lines stay (``DiskFull``)."""
+        if self.full:
+            return
+        try:
+            if self._traj is None:
+                if self.rows and self._cut is not None:
+                    os.truncate(self.traj_path, self._cut)
+                self._traj = open(self.traj_path, "a" if self.rows else "w")
+                if not self.rows:
+                    self._traj.write(",".join(["t", "x", "y", "psi", "u", "v", "r", *self.command_names]) + "\n")
+            for i in range(self.rows, len(s.t)):
+                self._traj.write(_csv_row(s, i, len(self.command_names)))
+            self._traj.flush()
+            os.fsync(self._traj.fileno())
+        except OSError as exc:
+            self._failed(exc, self.traj_path.name)
+        self.rows = len(s.t)
 
     def recorded(self, steps: int) -> None:
         """The first ``steps`` samples are in the recording's segments (for the post-mortem)."""
@@ -428,7 +510,14 @@ class _Run:
         self.inbox: queue.Queue = queue.Queue()
         self.events: list[dict] = []
         self.series = _Series()
-        self.overheads: list[float] = []
+        self.overheads = array("d")
+        """Per step: the orchestrator's own wall time (s), for the summary's exact percentiles (8 bytes a step)."""
+        self.clearance = MinClearance(self.params.hull, Polygon(sc.harbor.polygon), sc.obstacles)
+        """The least clearance of the samples counted so far (``account``)."""
+        self.observer = ErrorStats(("u", "v", "r"))
+        """The observer's velocity error of the estimates paired so far (``account``)."""
+        self.late_estimates = 0
+        """Estimates that came after their step's velocity was dropped (not in the observer's figures)."""
         self.k = 0
         self.exit_reason = "running"
         self.failure: str | None = None
@@ -447,7 +536,7 @@ class _Run:
         self.collector = _Collector(self.parts)
         self.plan_stats: list[dict] = []
         self.estimates: dict[int, tuple[float, float, float]] = {}
-        """Step -> the controller's velocity estimate (pose-only plants)."""
+        """Step -> the controller's velocity estimate (pose-only plants), until ``account`` pairs it."""
         self.nu_source = "plant"
         self._prev_eta: tuple | None = None
         self.planner_summary: dict = {}
@@ -675,6 +764,61 @@ class _Run:
         s.sent = hi
         self.recorder.flush(t[-1])
         self.journal.recorded(hi)
+        self.account()
+        self._drop(lo)
+
+    def account(self) -> None:
+        """Count the samples from ``series.counted`` on into the summary's running figures (least clearance) and
+        pair the estimates that have their step's velocity (the observer's error). Idempotent; the summary's
+        figures are those of the whole trajectory."""
+        s = self.series
+        lo, hi = s.counted, len(s.t)
+        if hi > lo:
+            self.clearance.update(np.asarray(s.t[lo:hi]), np.asarray(s.eta[lo:hi]))
+            s.counted = hi
+        if self.estimates:
+            nu = s.nu
+            pairs = []
+            for k in sorted(k for k in list(self.estimates) if k < len(nu)):
+                est = self.estimates.pop(k)
+                if k >= nu.base:
+                    pairs.append((est, nu[k]))
+                else:
+                    self.late_estimates += 1
+            if pairs:
+                self.observer.update(np.array([e for e, _ in pairs]) - np.array([v for _, v in pairs]))
+
+    def _drop(self, lo: int) -> None:
+        """Drop the samples no longer needed after the flush of samples ``lo`` on: kept are the chunk flushed
+        (estimates of its steps may still come) and the sample before it (the track starts there), at least
+        KEPT_STEPS, and whatever is not yet counted, journaled or recorded."""
+        s = self.series
+        keep = min(lo - 1, len(s.t) - KEPT_STEPS, s.counted, self.journal.rows)
+        if self.command_entities:  # the commands not yet recorded
+            keep = min(keep, s.sent_u)
+        s.drop_before(max(keep, 0))
+
+    def replay(self, path: Path, recorded: int) -> None:
+        """The post-mortem's pass over a dead orchestrator's trajectory.csv, row by row: every complete row into the
+        series and the summary's figures, the rows past the ``recorded`` ones its segments hold into the recording,
+        a chunk every ``flush_every_s`` of sim time, as the run would have; the journal goes on after the last
+        complete row."""
+        s = self.series
+        for row, end in _rows(path):
+            if any(v is None for v in row[:7]):
+                break
+            s.add(row[0], row[1:4], row[4:7])
+            if all(v is not None for v in row[7:]):
+                s.u.append(row[7:])
+            n = len(s.t)
+            self.journal.resume(n, end)
+            if n <= recorded:  # in the segments already: counted into the summary only
+                s.sent = n
+                if n - s.counted >= REPLAY_CHUNK:
+                    self.account()
+                    self._drop(n)
+            elif row[0] - s.t[s.sent] >= self.recorder.flush_every_s:
+                self.flush_series()
 
     def wait_command(self, st: VesselState) -> ThrusterCommand:
         """Lockstep: block until a valid command for ``st.step`` arrives; re-send the state every RESEND_S while
@@ -743,7 +887,9 @@ class _Run:
         if awaited is not None and (cmd.step <= awaited if realtime else cmd.step == awaited):
             return cmd
         u = self.series.u
-        if 0 <= cmd.step < len(u) and u[cmd.step] == self.command_vector(cmd):
+        applied = 0 <= cmd.step < len(u)
+        kept = applied and cmd.step >= u.base
+        if kept and u[cmd.step] == self.command_vector(cmd):
             return None  # a repeat of what was applied at that step
         if awaited is None:
             want = f"no command is awaited at step {self.k} (between control instants)"
@@ -751,8 +897,10 @@ class _Run:
             want = f"the run is at step {awaited}"
         else:
             want = f"the awaited step is {awaited}"
-        if 0 <= cmd.step < len(u):
+        if kept:
             want += f"; step {cmd.step} was applied with other values"
+        elif applied:
+            want += f"; step {cmd.step} was applied {len(u) - cmd.step} steps ago (too long ago to compare)"
         return self._ignore("wrong_step", f"a command for step {cmd.step}: {want}")
 
     def _ignore(self, reason: str, detail: str) -> None:
@@ -914,26 +1062,24 @@ class _Run:
         """The observer's velocity error against the plant's velocity (pose-only plants)."""
         if not self.sc.estimates_velocity:
             return None
-        n = len(self.series.nu)
-        pairs = [(k, e) for k, e in sorted(self.estimates.items()) if k < n]
-        out: dict = {"estimates": len(pairs), "truth": self.nu_source}
-        if pairs:
-            err = np.array([e for _, e in pairs]) - np.array([self.series.nu[k] for k, _ in pairs])
-            out["nu_rms"] = {n_: float(np.sqrt(np.mean(err[:, j] ** 2))) for j, n_ in enumerate(("u", "v", "r"))}
-            out["nu_max_abs"] = {n_: float(np.max(np.abs(err[:, j]))) for j, n_ in enumerate(("u", "v", "r"))}
+        self.account()
+        if self.late_estimates:
+            _log.warning("%d observer estimates came after their step's velocity was dropped: not in the observer's "
+                         "figures", self.late_estimates)
+        out: dict = {"estimates": self.observer.count, "truth": self.nu_source}
+        if self.observer.count:
+            out["nu_rms"] = self.observer.rms()
+            out["nu_max_abs"] = self.observer.max_abs()
         return out
 
     def summary(self, wall_total: float) -> dict:
         sc = self.sc
         s = self.series
-        t = np.asarray(s.t)
-        eta = np.asarray(s.eta) if s.eta else np.zeros((0, 3))
-        nu = np.asarray(s.nu) if s.nu else np.zeros((0, 3))
-        harbor = Polygon(sc.harbor.polygon)
-        if len(t):
-            clear, what = clearance(t, eta, self.params.hull, harbor, sc.obstacles)
-            i = int(np.argmin(clear))
-            min_clear, min_what, min_t = float(clear[i]), what[i], float(t[i])
+        self.account()
+        eta = np.asarray(s.eta[-1:]) if s.eta else np.zeros((0, 3))  # the last sample
+        nu = np.asarray(s.nu[-1:]) if s.nu else np.zeros((0, 3))
+        if len(eta):
+            min_clear, min_what, min_t = self.clearance.value, self.clearance.against, self.clearance.t
             pos_err = float(math.hypot(eta[-1, 0] - sc.dock.pose[0], eta[-1, 1] - sc.dock.pose[1]))
             head_err = float(abs(math.degrees((eta[-1, 2] - sc.dock.pose[2] + math.pi) % (2 * math.pi) - math.pi)))
         else:
@@ -998,41 +1144,33 @@ def _csv_row(s: _Series, i: int, n_commands: int = 0) -> str:
             + ",".join("" if v == "" else repr(float(v)) for v in u) + "\n")
 
 
-def write_trajectory(path: Path, s: _Series, command_names) -> None:
-    """The simulated trajectory as CSV: t, eta, nu, and the command applied from each sample on (written
-    atomically: the file is the whole trajectory or the one it replaces)."""
-    lines = [",".join(["t", "x", "y", "psi", "u", "v", "r", *command_names]) + "\n"]
-    lines.extend(_csv_row(s, i, len(command_names)) for i in range(len(s.t)))
-    write_atomic(path, "".join(lines))
+def _rows(path: Path) -> Iterator[tuple[list[float | None], int]]:
+    """Every complete row of a (possibly cut-off) trajectory.csv, one at a time, each with the byte offset of
+    its end; an empty cell (the command of the last sample) is None."""
+    with open(path, "rb") as fh:
+        header = fh.readline()
+        cols = len(header.rstrip(b"\n").split(b","))
+        end = len(header)
+        for line in fh:
+            if not line.endswith(b"\n"):
+                break
+            cells = line.rstrip(b"\n").split(b",")
+            if len(cells) != cols:
+                break
+            try:
+                row = [float(c) if c else None for c in cells]
+            except ValueError:
+                break
+            end += len(line)
+            yield row, end
 
 
 def trajectory_rows(path: Path) -> tuple[list[str], list[list[float | None]]]:
     """The header and every complete row of a (possibly cut-off) trajectory.csv; an empty cell (the command
     of the last sample) is None."""
-    rows: list[list[float | None]] = []
     with open(path) as fh:
         header = fh.readline().rstrip("\n").split(",")
-        for line in fh:
-            if not line.endswith("\n"):
-                break
-            cells = line.rstrip("\n").split(",")
-            if len(cells) != len(header):
-                break
-            try:
-                rows.append([float(c) if c else None for c in cells])
-            except ValueError:
-                break
-    return header, rows
-
-
-def read_trajectory(path: Path, s: _Series) -> None:
-    """Fill ``s`` from a (possibly cut-off) trajectory.csv: every complete row."""
-    for row in trajectory_rows(path)[1]:
-        if any(v is None for v in row[:7]):
-            break
-        s.add(row[0], row[1:4], row[4:7])
-        if all(v is not None for v in row[7:]):
-            s.u.append(row[7:])
+    return header, [row for row, _ in _rows(path)]
 
 
 def _closed(pts) -> np.ndarray:
@@ -1236,13 +1374,15 @@ def postmortem(opts: RunOptions, run_id: str, out_dir: Path, returncode: int, fo
                 run.events = [json.loads(line) for line in fh if line.endswith("\n")]
         except (OSError, ValueError):
             pass
-        if (out_dir / "trajectory.csv").is_file():
-            read_trajectory(out_dir / "trajectory.csv", run.series)
         try:  # what the dead orchestrator's segments already hold; the rest is recorded from the journal
-            run.series.sent = min(int((out_dir / "parts" / RECORDED).read_text()), len(run.series.t))
+            recorded = int((out_dir / "parts" / RECORDED).read_text())
         except (OSError, ValueError):
-            run.series.sent = 0
-        if run.series.sent == 0:
+            recorded = 0
+        if recorded <= 0:
+            run.log_static()
+        if (out_dir / "trajectory.csv").is_file():
+            run.replay(out_dir / "trajectory.csv", recorded)
+        if recorded > 0 and run.series.sent == 0:
             run.log_static()
         run.k = max(len(run.series.t) - 1, 0)
         try:
@@ -1367,9 +1507,11 @@ def _finish(run: _Run, wall_start: float) -> dict:
             else:
                 _log.exception("could not merge the recording")
                 recording["error"] = str(exc)
-    try:  # atomic: if the disk is too full for it, the journal's trajectory.csv stays (its complete lines)
-        run.journal.close()
-        write_trajectory(run.out / "trajectory.csv", run.series, run.commands)
+    try:  # the journal's last rows; if the disk is too full for them, its complete lines stay
+        try:
+            run.journal.finish(run.series)
+        finally:
+            run.journal.close()
     except Exception as exc:
         if not disk_full(exc, "trajectory.csv"):
             _log.exception("could not write the trajectory")
