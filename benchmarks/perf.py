@@ -1,0 +1,853 @@
+"""The performance picture of issue 15 in one run: ``python -m benchmarks.perf``.
+
+Five sections, each with the issue's goals next to what was measured ("met" or "missed by x"):
+
+1. ``replans``: the milliAmpere closed-loop replan solve times of methods direct, A and B (the hybrid starts
+   as A and stays A on this scenario) on ``scenarios/milliampere_obstacles_closed_loop.toml``: each method's
+   objects plan every ``period_s`` along the trajectory of its own plans (the state at the next instant is the
+   plan sampled there, ``OCPResult.sample``: perfect tracking), as the planner process calls
+   ``method.plan(t, x0, world)``. The first plan is the cold solve, the rest are warm replans.
+2. ``thesis``: a thesis-like formulation (``benchmarks.thesis_ocp``: Opti, MX, IPOPT defaults) solving the
+   same problems as the direct method in the same run (its state, its convex set, the shift of its own
+   previous solution as the guess), side by side, with the ratio Berth / thesis-like.
+3. ``clipper``: the Northern Clipper's full open-loop plan on ``scenarios/clipper_obstacles_open_loop.toml``:
+   method A's segments chained from each segment's end state until the segment whose goal is the dock (as the
+   run does with period_s = horizon_s), and method B's first plan (all its solves).
+4. ``obstacles``: method B's replans as in 1 on ``scenarios/milliampere_open_harbor.toml`` with no obstacle
+   and with 10 small obstacles placed off the route (seeded), and the ratio.
+5. ``lockstep``: the per-step wall time of a lockstep station-keeping run with separate processes
+   (``berth.api.run``; summary ``loop_wall_time_s / steps``, ``step_overhead_ms``) next to an in-process loop of
+   the same FMU and the same DP controller for the same number of steps, the ratio, and the milliAmpere docking
+   demo's real-time factor.
+
+Interleaved: every repeat runs every selected section, and within a section the cases take turns solve by
+solve (replans) or run by run, so machine noise hits all alike; medians over everything; ratios are computed
+from the same run. Solve times are the solver calls' wall time as the planner reports them
+(``OCPResult.solve_time_s``, summed over a plan's solves); the time a method spends around them is given as
+"plan overhead". Where the time goes comes from IPOPT's statistics: the function evaluations' wall time
+against the rest (IPOPT itself: mostly the MUMPS factorisations).
+
+    python -m benchmarks.perf [--repeats R] [--only replans,thesis,clipper,obstacles,lockstep] [--json FILE]
+                              [--replans N]
+
+Nothing here asserts a time; the machine's load average is printed with the results.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Goal", "SECTIONS", "verdict", "place_obstacles", "main"]
+
+SECTIONS = ("replans", "thesis", "clipper", "obstacles", "lockstep")
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+# -- goals -------------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Goal:
+    """One of the issue's goals: ``value <= target`` (or ``>=`` with ``at_least``), in ``unit``."""
+
+    label: str
+    target: float
+    unit: str = ""
+    at_least: bool = False
+
+    def met(self, value: float | None) -> bool | None:
+        """Whether ``value`` meets the goal; None when there is no finite value."""
+        if value is None or not math.isfinite(value):
+            return None
+        return value >= self.target if self.at_least else value <= self.target
+
+    def verdict(self, value: float | None) -> str:
+        """"met", "missed by F×" (F = how many times too slow/small), or "n/a" without a value."""
+        ok = self.met(value)
+        if ok is None:
+            return "n/a"
+        if ok:
+            return "met"
+        factor = (self.target / value if value > 0 else math.inf) if self.at_least else value / self.target
+        return f"missed by {factor:.1f}×"
+
+    def describe(self) -> str:
+        return f"{'≥' if self.at_least else '≤'} {_num(self.target)}{self.unit}"
+
+
+def verdict(goal: Goal, value: float | None) -> dict[str, Any]:
+    """The goal row as data: label, goal, value, met, verdict."""
+    return {"label": goal.label, "goal": goal.describe(), "target": goal.target, "unit": goal.unit,
+            "at_least": goal.at_least, "value": value, "met": goal.met(value), "verdict": goal.verdict(value)}
+
+
+def _num(v: float | None, digits: int = 3) -> str:
+    if v is None or not math.isfinite(v):
+        return "-"
+    if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+        return str(int(v))
+    if v == 0:
+        return "0"
+    mag = math.floor(math.log10(abs(v)))
+    return f"{v:.{max(0, digits - 1 - mag)}f}" if mag < digits else f"{v:.0f}"
+
+
+def _ms(seconds: float | None) -> float | None:
+    return None if seconds is None else 1e3 * seconds
+
+
+def _median(v: Sequence[float]) -> float | None:
+    return statistics.median(v) if len(v) else None
+
+
+def _pct(v: Sequence[float], q: float) -> float | None:
+    return float(np.percentile(np.asarray(v, dtype=float), q)) if len(v) else None
+
+
+def _ratio(a: float | None, b: float | None) -> float | None:
+    return a / b if a is not None and b not in (None, 0) else None
+
+
+def _table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
+    cells = [[str(c) for c in head]] + [[c if isinstance(c, str) else _num(c) for c in r] for r in rows]
+    width = [max(len(r[i]) for r in cells) for i in range(len(head))]
+    out = []
+    for j, r in enumerate(cells):
+        out.append("  ".join(c.ljust(width[i]) if i == 0 else c.rjust(width[i]) for i, c in enumerate(r)).rstrip())
+        if j == 0:
+            out.append("-" * len(out[0]))
+    return out
+
+
+def _goal_lines(goals: Sequence[dict[str, Any]]) -> list[str]:
+    if not goals:
+        return []
+    head = ["goal", "target", "measured", "verdict"]
+    rows = [[g["label"], g["goal"], "-" if g["value"] is None else f"{_num(g['value'])}{g['unit']}", g["verdict"]]
+            for g in goals]
+    return _table(head, rows)
+
+
+@dataclass
+class Report:
+    """A section's results: printed tables and the same as data."""
+
+    key: str
+    title: str
+    lines: list[str] = field(default_factory=list)
+    goals: list[dict[str, Any]] = field(default_factory=list)
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def text(self) -> str:
+        return "\n".join([f"== {self.title} ==", *self.lines, *([""] + _goal_lines(self.goals) if self.goals else [])])
+
+
+# -- solver statistics -----------------------------------------------------------------------------------------
+
+@dataclass
+class _SolveStats:
+    solves: int = 0
+    iterations: int = 0
+    eval_s: float = 0.0
+    solve_s: float = 0.0
+    known: bool = True
+
+    def add(self, other: "_SolveStats") -> None:
+        self.solves += other.solves
+        self.iterations += other.iterations
+        self.eval_s += other.eval_s
+        self.solve_s += other.solve_s
+        self.known = self.known and other.known
+
+
+def _eval_seconds(stats: dict) -> float | None:
+    """Wall time IPOPT spent in CasADi's function evaluations (f, g, their derivatives, the Hessian)."""
+    keys = [k for k in stats if k.startswith("t_wall_nlp_")]
+    return sum(float(stats[k]) for k in keys) if keys else None
+
+
+@contextlib.contextmanager
+def _solver_tap() -> Iterator[list[_SolveStats]]:
+    """Record every ``DockingOCP.solve`` while it lasts (iterations, solve and evaluation time): the methods
+    call their OCPs internally, and IPOPT's statistics are per call."""
+    from planner.ocp.problem import DockingOCP
+
+    sink: list[_SolveStats] = []
+    original = DockingOCP.solve
+
+    def solve(self, *args, **kwargs):
+        res = original(self, *args, **kwargs)
+        solver = getattr(self, "_solver", None)
+        try:
+            ev = _eval_seconds(solver.stats()) if solver is not None else None
+        except Exception:  # a solver without statistics: the breakdown says "-"
+            ev = None
+        sink.append(_SolveStats(1, max(0, int(res.iterations)), ev or 0.0, float(res.solve_time_s), ev is not None))
+        return res
+
+    DockingOCP.solve = solve
+    try:
+        yield sink
+    finally:
+        DockingOCP.solve = original
+
+
+def _drain(sink: list[_SolveStats]) -> _SolveStats:
+    total = _SolveStats()
+    for s in sink:
+        total.add(s)
+    sink.clear()
+    return total
+
+
+# -- the world as the planner process builds it ------------------------------------------------------------------
+
+def _world(sc):
+    from planner.world import Obstacle, World
+
+    obstacles = tuple(Obstacle(i, np.asarray(o.polygon, dtype=float)) for i, o in enumerate(sc.obstacles)
+                      if o.kind == "known")
+    return World(harbor=np.asarray(sc.harbor.polygon, dtype=float), dock=np.asarray(sc.dock.pose, dtype=float),
+                 obstacles=obstacles)
+
+
+def _start_state(sc, model) -> np.ndarray:
+    x = np.zeros(model.nx)
+    x[0:3] = sc.start.pose
+    x[3:6] = sc.start.velocity
+    return x
+
+
+def _with_method(sc, method: str):
+    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, method=method))
+
+
+def place_obstacles(sc, count: int, *, size_m: float = 2.5, off_route_m: float = 12.0, seed: int = 15,
+                    spacing_m: float = 6.0, wall_m: float = 4.0) -> tuple:
+    """``count`` square obstacles of ``size_m`` in the harbor of ``sc``, seeded: each at least ``off_route_m``
+    from the straight line start-dock, ``wall_m`` from the harbor's edges and ``spacing_m`` from the others."""
+    from shapely.geometry import LineString, Point, Polygon
+
+    from messages.scenario import ObstacleConfig
+
+    rng = np.random.default_rng(seed)
+    harbor = Polygon(sc.harbor.polygon)
+    inner = harbor.buffer(-(wall_m + size_m))
+    route = LineString([sc.start.pose[:2], sc.dock.pose[:2]])
+    x0, y0, x1, y1 = inner.bounds
+    centres: list[np.ndarray] = []
+    for _ in range(20000):
+        if len(centres) == count:
+            break
+        c = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+        p = Point(c)
+        if not inner.contains(p) or route.distance(p) < off_route_m + size_m:
+            continue
+        if any(np.hypot(*(c - q)) < spacing_m + size_m for q in centres):
+            continue
+        centres.append(c)
+    if len(centres) < count:
+        raise ValueError(f"only {len(centres)} of {count} obstacles fit off the route in {sc.source or sc.name}")
+    h = size_m / 2
+    return tuple(ObstacleConfig(polygon=((c[0] - h, c[1] - h), (c[0] + h, c[1] - h), (c[0] + h, c[1] + h),
+                                         (c[0] - h, c[1] + h)), name=f"small {i}") for i, c in enumerate(centres))
+
+
+# -- replans ------------------------------------------------------------------------------------------------------
+
+class _ReplanCase:
+    """One method replanning along the trajectory of its own plans, one plan per ``step``."""
+
+    def __init__(self, label: str, sc, n: int):
+        from planner.ocp.models import planning_model
+
+        self.label = label
+        self.sc = sc
+        self.model = planning_model(sc.vessel.model)
+        self.world = _world(sc)
+        self.period = float(sc.planner.period_s)
+        self.n = n
+        self.states: list[np.ndarray] = [_start_state(sc, self.model)]
+        """x0 at t = i * period; the first repeat extends it from its own plans, later ones replay it."""
+        self.cold: list[float] = []
+        self.warm: list[float] = []
+        self.warm_cpu: list[float] = []
+        self.overhead: list[float] = []
+        self.iterations: list[int] = []
+        self.failures = 0
+        self.stats = _SolveStats()
+        self.build_s: list[float] = []
+        self.method = None
+        self._last_good = None
+
+    def fresh(self) -> None:
+        from planner.registry import make_method
+
+        t0 = time.perf_counter()
+        self.method = make_method(self.sc, self.model)
+        self.build_s.append(time.perf_counter() - t0)
+        self._last_good = None
+
+    def _next_state(self, i: int, res) -> None:
+        if i + 1 < len(self.states) or i + 1 >= self.n:
+            return
+        t_next = (i + 1) * self.period
+        if res.success:
+            self._last_good = res
+        good = self._last_good
+        if good is not None and good.t[-1] >= t_next - 1e-9:
+            x = good.sample(t_next)[0]
+        else:
+            x = self.states[i].copy()
+            x[3:6] = 0.0
+        self.states.append(np.asarray(x, dtype=float))
+
+    def step(self, i: int, sink: list[_SolveStats]) -> Any:
+        t = i * self.period
+        x0 = self.states[i]
+        _drain(sink)
+        c0, w0 = time.process_time(), time.perf_counter()
+        out = self.method.plan(t, x0, self.world)
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+        res = out.result
+        self.stats.add(_drain(sink))
+        (self.cold if i == 0 else self.warm).append(float(res.solve_time_s))
+        if i > 0:
+            self.warm_cpu.append(cpu)
+        self.overhead.append(max(0.0, wall - float(res.solve_time_s)))
+        self.iterations.append(int(res.iterations))
+        self.failures += 0 if res.success else 1
+        self._next_state(i, res)
+        return res
+
+    def figures(self) -> dict[str, Any]:
+        s = self.stats
+        return {"label": self.label, "warm_median_ms": _ms(_median(self.warm)), "warm_p95_ms": _ms(_pct(self.warm, 95)),
+                "warm_max_ms": _ms(max(self.warm, default=None)), "warm_cpu_median_ms": _ms(_median(self.warm_cpu)),
+                "first_median_ms": _ms(_median(self.cold)),
+                "first_max_ms": _ms(max(self.cold, default=None)), "iterations_median": _median(self.iterations),
+                "ms_per_iteration": _ms(s.solve_s / s.iterations) if s.iterations else None,
+                "eval_ms_per_iteration": _ms(s.eval_s / s.iterations) if s.iterations and s.known else None,
+                "eval_share": s.eval_s / s.solve_s if s.solve_s and s.known else None,
+                "overhead_median_ms": _ms(_median(self.overhead)), "failures": self.failures,
+                "solves": s.solves, "plans": len(self.iterations), "build_median_s": _median(self.build_s),
+                "warm_ms": [1e3 * v for v in self.warm], "first_ms": [1e3 * v for v in self.cold]}
+
+
+class _ThesisCase:
+    """The thesis-like OCP on the direct method's problems: its state, its convex set, its own shifted guess."""
+
+    label = "thesis-like (Opti, MX)"
+
+    def __init__(self, direct: _ReplanCase):
+        from benchmarks.thesis_ocp import ThesisDockingOCP, ThesisSettings
+        from planner.base import terminal_rest
+        from planner.direct import obstacle_free_convex_set
+
+        self.direct = direct
+        sc, pc = direct.sc, direct.sc.planner
+        self.region = obstacle_free_convex_set(direct.world.harbor, [o.polygon for o in direct.world.obstacles],
+                                               direct.states[0][:2])
+        st = ThesisSettings(horizon_s=pc.horizon_s, intervals=pc.intervals, degree=pc.degree, margin_m=pc.margin_m,
+                            slack_max=math.inf if pc.max_slack_m is None else pc.max_slack_m,
+                            terminal_rest=terminal_rest(pc), max_iter=pc.max_iterations,
+                            max_cpu_time_s=pc.max_solve_time_s)
+        rows = len(sc.harbor.polygon) + len(direct.world.obstacles)  # as registry.make_method sizes direct's
+        self.ocp = ThesisDockingOCP(direct.model, max(3, rows), st)
+        self.build_s = [self.ocp.build_time_s]
+        self.cold: list[float] = []
+        self.warm: list[float] = []
+        self.warm_cpu: list[float] = []
+        self.iterations: list[int] = []
+        self.failures = 0
+        self.stats = _SolveStats()
+        self.objective_gap: list[float] = []
+        self.paired: list[float] = []
+        self._previous = None
+
+    def fresh(self) -> None:
+        self._previous = None
+
+    def step(self, i: int, berth_result) -> None:
+        from planner.ocp.problem import shift
+
+        t = i * self.direct.period
+        x0 = self.direct.states[i]
+        warm = None
+        if self._previous is not None and self._previous.success:
+            dt = t - float(self._previous.t[0])
+            if 0 < dt < float(self._previous.t[-1] - self._previous.t[0]):
+                warm = shift(self._previous, dt)
+        c0 = time.process_time()
+        res = self.ocp.solve(x0, self.direct.world.dock, self.region, warm_start=warm, t0=t)
+        if i > 0:
+            self.warm_cpu.append(time.process_time() - c0)
+        ev = _eval_seconds(self.ocp.stats)
+        self.stats.add(_SolveStats(1, max(0, res.iterations), ev or 0.0, res.solve_time_s, ev is not None))
+        (self.cold if i == 0 else self.warm).append(res.solve_time_s)
+        self.iterations.append(res.iterations)
+        self.failures += 0 if res.success else 1
+        if res.success:
+            self._previous = res
+        if berth_result is not None and res.success and berth_result.success:
+            self.objective_gap.append(abs(res.objective - berth_result.objective) / max(1.0, abs(berth_result.objective)))
+            self.paired.append(berth_result.solve_time_s / res.solve_time_s)
+
+    figures = _ReplanCase.figures
+
+    @property
+    def overhead(self) -> list[float]:
+        return []
+
+
+class ReplanBench:
+    """Sections 1 (methods direct, A, B) and 2 (the thesis-like formulation on direct's problems)."""
+
+    def __init__(self, methods: Sequence[str], thesis: bool, n: int, scenario: Path | None = None):
+        from messages.scenario import load_scenario
+
+        sc = load_scenario(scenario or SCENARIOS / "milliampere_obstacles_closed_loop.toml")
+        self.sc = sc
+        self.n = n
+        names = list(methods)
+        if thesis and "direct" not in names:
+            names.insert(0, "direct")
+        self.cases = [_ReplanCase(m, _with_method(sc, m), n) for m in names]
+        self.show = list(methods)
+        self.thesis = _ThesisCase(self.cases[0]) if thesis else None
+
+    def repeat(self, r: int) -> None:
+        with _solver_tap() as sink:
+            for c in self.cases:
+                c.fresh()
+            if self.thesis is not None:
+                self.thesis.fresh()
+            for i in range(self.n):
+                for c in self.cases:
+                    res = c.step(i, sink)
+                    if self.thesis is not None and c is self.thesis.direct:
+                        self.thesis.step(i, res)
+
+    def reports(self) -> list[Report]:
+        out = []
+        sc = self.sc
+        where = f"{Path(sc.source).name if sc.source else sc.name}; {self.n} plans every {sc.planner.period_s:g} s, " \
+                f"T = {sc.planner.horizon_s:g} s, N = {sc.planner.intervals}"
+        head = ["method", "warm med ms", "p95", "max", "cpu med", "first ms", "iters", "ms/iter", "eval ms/iter",
+                "eval %", "plan overhead ms", "fails"]
+
+        def row(f):
+            return [f["label"], f["warm_median_ms"], f["warm_p95_ms"], f["warm_max_ms"], f["warm_cpu_median_ms"],
+                    f["first_median_ms"],
+                    f["iterations_median"], f["ms_per_iteration"], f["eval_ms_per_iteration"],
+                    None if f["eval_share"] is None else 100 * f["eval_share"],
+                    f["overhead_median_ms"] if f["plans"] and f["overhead_median_ms"] is not None else "-",
+                    f"{f['failures']}/{f['plans']}"]
+
+        if self.show:
+            figs = [c.figures() for c in self.cases if c.label in self.show]
+            for f in figs:
+                if f["label"] == "A":
+                    f["label"] = "A (= hybrid)"
+            rep = Report("replans", f"1. Replans, milliAmpere closed loop ({where})")
+            rep.lines = _table(head, [row(f) for f in figs])
+            rep.lines.append("warm: every plan after the first (medians over plans and repeats); first: the cold "
+                             "first solve of a new method object; solve = solver wall time, summed over a plan's solves; cpu: the "
+                             "process CPU time of a warm plan (wall / cpu shows how much the machine's load stretched it)")
+            for f in figs:
+                m = f["label"].split()[0]
+                rep.goals += [verdict(Goal(f"{m}: warm replan median", 15.0, " ms"), f["warm_median_ms"]),
+                              verdict(Goal(f"{m}: warm replan p95", 30.0, " ms"), f["warm_p95_ms"]),
+                              verdict(Goal(f"{m}: first solve", 100.0, " ms"), f["first_median_ms"])]
+            rep.data = {"scenario": str(sc.source), "plans_per_repeat": self.n, "methods": figs}
+            out.append(rep)
+        if self.thesis is not None:
+            d, t = self.cases[0].figures(), self.thesis.figures()
+            d["label"] = "Berth direct"
+            rep = Report("thesis", f"2. Berth's direct OCP against a thesis-like formulation, same problems ({where})")
+            rep.lines = _table(head, [row(d), row(t)])
+            ratio = _ratio(d["warm_median_ms"], t["warm_median_ms"])
+            ratio_first = _ratio(d["first_median_ms"], t["first_median_ms"])
+            paired = _median(self.thesis.paired)
+            gap = max(self.thesis.objective_gap, default=None)
+            rep.lines += ["", f"Berth / thesis-like, warm median: {_num(ratio)}×; first solve: {_num(ratio_first)}×; "
+                              f"median of the per-problem ratios: {_num(paired)}×",
+                          f"same optimum: largest relative objective difference over the paired solves "
+                          f"{'-' if gap is None else f'{gap:.1e}'}"]
+            rep.data = {"berth": d, "thesis_like": t, "ratio_warm_median": ratio, "ratio_first": ratio_first,
+                        "ratio_paired_median": paired, "objective_gap_max": gap,
+                        "thesis_build_s": self.thesis.build_s}
+            out.append(rep)
+        return out
+
+
+# -- the Clipper's full open-loop plan ---------------------------------------------------------------------------
+
+class ClipperBench:
+    """Section 3: method A's chained segments to the dock and method B's first plan, Northern Clipper."""
+
+    max_segments = 10
+
+    def __init__(self, scenario: Path | None = None):
+        from messages.scenario import load_scenario
+        from planner.ocp.models import planning_model
+
+        self.sc = load_scenario(scenario or SCENARIOS / "clipper_obstacles_open_loop.toml")
+        self.model = planning_model(self.sc.vessel.model)
+        self.world = _world(self.sc)
+        self.runs: dict[str, list[dict[str, Any]]] = {"A": [], "B": []}
+
+    def _plan(self, name: str, sink) -> dict[str, Any]:
+        from planner.registry import make_method
+
+        sc = _with_method(self.sc, name)
+        method = make_method(sc, self.model)
+        dock = np.asarray(self.world.dock, dtype=float)
+        x, t = _start_state(sc, self.model), 0.0
+        total, segments, statuses = _SolveStats(), 0, []
+        _drain(sink)
+        c0 = time.process_time()
+        for _ in range(self.max_segments if name == "A" else 1):
+            out = method.plan(t, x, self.world)
+            res = out.result
+            st = _drain(sink)
+            st.solve_s = float(res.solve_time_s)  # the plan's own count (B sums its re-solves into it)
+            total.add(st)
+            segments += 1
+            statuses.append(res.status)
+            x, t = np.asarray(res.x[-1], dtype=float), float(res.t[-1])
+            if np.allclose(np.asarray(out.goal, dtype=float), dock):
+                break
+        cpu = time.process_time() - c0
+        err = float(np.hypot(*(x[:2] - dock[:2])))
+        err_deg = abs(math.degrees((x[2] - dock[2] + math.pi) % (2 * math.pi) - math.pi))
+        return {"solve_s": total.solve_s, "cpu_s": cpu, "segments": segments, "solves": total.solves,
+                "iterations": total.iterations, "eval_s": total.eval_s if total.known else None,
+                "end_error_m": err, "end_error_deg": err_deg, "statuses": statuses}
+
+    def repeat(self, r: int) -> None:
+        with _solver_tap() as sink:
+            for name in (("A", "B") if r % 2 == 0 else ("B", "A")):
+                self.runs[name].append(self._plan(name, sink))
+
+    def reports(self) -> list[Report]:
+        rep = Report("clipper", f"3. Northern Clipper, one full open-loop plan "
+                                f"({Path(self.sc.source).name}; T = {self.sc.planner.horizon_s:g} s, "
+                                f"N = {self.sc.planner.intervals} per segment)")
+        head = ["method", "total solve s", "min", "max", "cpu s", "segments", "solves", "iterations", "ms/iter",
+                "eval %", "end off dock m", "deg"]
+        rows, data = [], {}
+        for name, runs in self.runs.items():
+            if not runs:
+                continue
+            tot = [r["solve_s"] for r in runs]
+            last = runs[-1]
+            ev = [r["eval_s"] for r in runs if r["eval_s"] is not None]
+            share = 100 * sum(ev) / sum(tot) if len(ev) == len(runs) and sum(tot) else None
+            it = last["iterations"]
+            rows.append([f"{name}: {'segments chained to the dock' if name == 'A' else 'first plan'}",
+                         _median(tot), min(tot), max(tot), _median([r["cpu_s"] for r in runs]), last["segments"], last["solves"], it,
+                         1e3 * last["solve_s"] / it if it else None, share, last["end_error_m"], last["end_error_deg"]])
+            data[name] = {"total_solve_s": tot, "median_s": _median(tot), "eval_share": share, **last}
+            rep.goals.append(verdict(Goal(f"{name}: full plan, all solves", 0.5, " s"), _median(tot)))
+        rep.lines = _table(head, rows)
+        rep.lines.append("cpu: process CPU time of all the plan() calls; end off dock: where the last plan ends, "
+                         "against the dock pose (B's first plan is not required to end there)")
+        rep.data = data
+        return [rep]
+
+
+# -- B's obstacle scaling ----------------------------------------------------------------------------------------
+
+class ObstacleBench:
+    """Section 4: method B's replans with no obstacle and with ``count`` small obstacles off the route."""
+
+    def __init__(self, n: int, count: int = 10, scenario: Path | None = None):
+        from messages.scenario import load_scenario
+
+        sc = _with_method(load_scenario(scenario or SCENARIOS / "milliampere_open_harbor.toml"), "B")
+        self.sc = sc
+        self.count = count
+        self.obstacles = place_obstacles(sc, count)
+        self.cases = [_ReplanCase("B, no obstacle", dataclasses.replace(sc, obstacles=()), n),
+                      _ReplanCase(f"B, {count} obstacles", dataclasses.replace(sc, obstacles=self.obstacles), n)]
+        self.n = n
+
+    def repeat(self, r: int) -> None:
+        with _solver_tap() as sink:
+            for c in self.cases:
+                c.fresh()
+            for i in range(self.n):
+                for c in (self.cases if r % 2 == 0 else self.cases[::-1]):
+                    c.step(i, sink)
+
+    def reports(self) -> list[Report]:
+        figs = [c.figures() for c in self.cases]
+        rep = Report("obstacles", f"4. Method B's obstacle scaling ({Path(self.sc.source).name}, {self.count} "
+                                  f"seeded squares of 2.5 m off the route; {self.n} plans "
+                                  f"every {self.sc.planner.period_s:g} s)")
+        head = ["case", "warm med ms", "p95", "max", "cpu med", "first ms", "iters", "ms/iter", "eval %", "fails"]
+        rep.lines = _table(head, [[f["label"], f["warm_median_ms"], f["warm_p95_ms"], f["warm_max_ms"],
+                                   f["warm_cpu_median_ms"], f["first_median_ms"], f["iterations_median"], f["ms_per_iteration"],
+                                   None if f["eval_share"] is None else 100 * f["eval_share"],
+                                   f"{f['failures']}/{f['plans']}"] for f in figs])
+        ratio = _ratio(figs[1]["warm_median_ms"], figs[0]["warm_median_ms"])
+        ratio_first = _ratio(figs[1]["first_median_ms"], figs[0]["first_median_ms"])
+        ratio_it = _ratio(figs[1]["ms_per_iteration"], figs[0]["ms_per_iteration"])
+        rep.lines.append(f"{self.count} obstacles / none: warm median {_num(ratio)}×, first solve {_num(ratio_first)}×, "
+                         f"cost per iteration {_num(ratio_it)}×")
+        rep.goals.append(verdict(Goal(f"B: warm median, {self.count} obstacles / none", 1.5, "×"), ratio))
+        rep.data = {"cases": figs, "ratio_warm_median": ratio, "ratio_first": ratio_first,
+                    "ratio_per_iteration": ratio_it,
+                    "obstacles": [list(map(list, o.polygon)) for o in self.obstacles]}
+        return [rep]
+
+
+# -- lockstep against an in-process loop ------------------------------------------------------------------------
+
+class LockstepBench:
+    """Section 5: lockstep station keeping (processes) vs the same FMU and DP controller in one loop; the
+    docking demo's real-time factor."""
+
+    def __init__(self, workdir: Path):
+        from messages.scenario import load_scenario
+
+        self.workdir = workdir
+        self.keep = load_scenario(SCENARIOS / "milliampere_station_keeping.toml")
+        self.demo = load_scenario(SCENARIOS / "milliampere_open_harbor.toml")
+        self.keep_runs: list[dict[str, Any]] = []
+        self.demo_runs: list[dict[str, Any]] = []
+        self.loop_ms: list[float] = []
+        self.loop_plant_ms: list[float] = []
+        self.loop_ctrl_ms: list[float] = []
+        self.inner = 5
+        """In-process loops per repeat (each from the start, as the run)."""
+        self.steps: int | None = None
+        self.fmu = ""
+
+    def _run(self, sc, tag: str, r: int) -> dict[str, Any]:
+        from berth.api import run
+
+        out = self.workdir / f"{tag}-{r}"
+        log = self.workdir / f"{tag}-{r}.out"
+        res = run(sc, out_dir=out, run_id=f"perf-{tag}-{r}-{os.getpid()}", stdout=log)
+        s = res.summary
+        steps = s.get("steps") or 0
+        over = s.get("step_overhead_ms") or {}
+        return {"exit_code": res.exit_code, "exit_reason": res.exit_reason, "steps": steps,
+                "loop_wall_s": s.get("loop_wall_time_s"), "real_time_factor": s.get("real_time_factor"),
+                "step_ms": 1e3 * s["loop_wall_time_s"] / steps if steps and s.get("loop_wall_time_s") else None,
+                "overhead_median_ms": over.get("median"), "overhead_p95_ms": over.get("p95"),
+                "fmu": s.get("fmu") or "", "sim_time_s": s.get("sim_time_s"),
+                "solves": (s.get("planner") or {}).get("solves"),
+                "solve_median_s": ((s.get("planner") or {}).get("solve_time_s") or {}).get("median")}
+
+    def _in_process(self, steps: int) -> tuple[float, float, float]:
+        """Seconds per step of the station-keeping loop in one process (total, in the plant, in the controller):
+        the scenario's FMU opened as the orchestrator opens it, stepped with the controller participant's DP
+        controller on the target pose (``controller.process.ControllerLoop`` without the bus and recording)."""
+        from dataclasses import replace
+
+        from controller.dp import DPController, control_model, default_gains
+        from controller.reference import PoseReference
+        from fmus.params import load_vessel
+        from plant.setup import open_plant, plant_path
+
+        sc = self.keep
+        params = load_vessel(sc.vessel.model)
+        tuning = {k: v for k, v in (("omega", sc.control.omega), ("zeta", sc.control.zeta),
+                                    ("integral_ratio", sc.control.integral_ratio)) if v is not None}
+        params = replace(params, control={**params.control, **tuning}) if tuning else params
+        dt = 1.0 / sc.control.rate_hz
+        every = sc.steps_per_control
+        model = control_model(params)
+        ctrl = DPController(params, default_gains(params, model, None), dt, model=model)
+        ref = PoseReference(sc.dock.pose)
+        path = plant_path(sc)
+        self.fmu = str(path)
+        clock = time.perf_counter
+        with tempfile.TemporaryDirectory(dir=self.workdir) as unzip:
+            plant = open_plant(sc, path, Path(unzip))
+            try:
+                names = plant.interface.commands
+                h = sc.run.step_s
+                u = [0.0] * len(names)
+                t_plant = t_ctrl = 0.0
+                t0 = clock()
+                for k in range(steps):
+                    a = clock()
+                    out = plant.outputs()
+                    b = clock()
+                    if k % every == 0:
+                        o = ctrl.step(np.asarray(out.eta), np.asarray(out.nu), ref.at(k * h))
+                        u = [float(o.commands[n]) for n in names]
+                    c = clock()
+                    plant.set_inputs(u)
+                    plant.do_step(k * h, h)
+                    t_plant += (b - a) + (clock() - c)
+                    t_ctrl += c - b
+                total = clock() - t0
+            finally:
+                plant.close()
+        return total / steps, t_plant / steps, t_ctrl / steps
+
+    def repeat(self, r: int) -> None:
+        keep = self._run(self.keep, "keep", r)
+        self.keep_runs.append(keep)
+        self.steps = self.steps or keep["steps"] or 3000
+        for _ in range(self.inner):
+            total, in_plant, in_ctrl = self._in_process(self.steps)
+            self.loop_ms.append(1e3 * total)
+            self.loop_plant_ms.append(1e3 * in_plant)
+            self.loop_ctrl_ms.append(1e3 * in_ctrl)
+        self.demo_runs.append(self._run(self.demo, "demo", r))
+
+    def reports(self) -> list[Report]:
+        keep_ms = [k["step_ms"] for k in self.keep_runs if k["step_ms"] is not None]
+        over = [k["overhead_median_ms"] for k in self.keep_runs if k["overhead_median_ms"] is not None]
+        over95 = [k["overhead_p95_ms"] for k in self.keep_runs if k["overhead_p95_ms"] is not None]
+        rtf = [d["real_time_factor"] for d in self.demo_runs if d["real_time_factor"] is not None]
+        demo_over = [d["overhead_median_ms"] for d in self.demo_runs if d["overhead_median_ms"] is not None]
+        demo_ms = [d["step_ms"] for d in self.demo_runs if d["step_ms"] is not None]
+        keep_rtf = [k["real_time_factor"] for k in self.keep_runs if k["real_time_factor"] is not None]
+        ratio = _ratio(_median(keep_ms), _median(self.loop_ms))
+        fmu = Path(self.fmu or (self.keep_runs[0]["fmu"] if self.keep_runs else "")).as_posix()
+        rep = Report("lockstep", f"5. Lockstep with separate processes against one in-process loop (FMU {fmu})")
+        head = ["case", "ms/step (med)", "min", "step overhead ms", "p95", "real-time factor", "steps", "outcome"]
+        rows = [["station keeping, lockstep (berth.api.run)", _median(keep_ms), min(keep_ms, default=None),
+                 _median(over), _median(over95), _median(keep_rtf), self.steps,
+                 ",".join(sorted({k["exit_reason"] for k in self.keep_runs}))],
+                ["station keeping, in-process loop (FMU + DPController)", _median(self.loop_ms),
+                 min(self.loop_ms, default=None), "-", "-",
+                 _ratio(0.1, 1e-3 * _median(self.loop_ms)) if self.loop_ms else None, self.steps, "-"],
+                ["docking demo, lockstep (milliampere_open_harbor)", _median(demo_ms), min(demo_ms, default=None),
+                 _median(demo_over), "-", _median(rtf), _median([d["steps"] for d in self.demo_runs]),
+                 ",".join(sorted({d["exit_reason"] for d in self.demo_runs}))]]
+        rep.lines = _table(head, rows)
+        rep.lines.append(f"lockstep / in-process per step: {_num(ratio)}×  (ms/step = loop_wall_time_s / steps of the "
+                         "run; the demo's includes waiting for the planner)")
+        rep.lines.append(f"in-process step: plant (outputs + set_inputs + do_step) {_num(_median(self.loop_plant_ms))} ms, "
+                         f"DPController.step {_num(_median(self.loop_ctrl_ms))} ms")
+        plan = [d for d in self.demo_runs if d.get("solves")]
+        if plan:
+            share = _median([d["solves"] * d["solve_median_s"] / d["loop_wall_s"] for d in plan
+                             if d.get("solve_median_s") and d.get("loop_wall_s")])
+            rep.lines.append(f"docking demo: {plan[-1]['solves']} solves, median {_num(_ms(_median([d['solve_median_s'] for d in plan])))} "
+                             f"ms; solves x median / loop wall time = {_num(None if share is None else 100 * share)} % "
+                             "of the run waiting for the planner (approximate)")
+        rep.goals = [verdict(Goal("station keeping: lockstep / in-process", 2.0, "×"), ratio),
+                     verdict(Goal("station keeping: step overhead median", 0.3, " ms"), _median(over)),
+                     verdict(Goal("docking demo: real-time factor", 200.0, "×", at_least=True), _median(rtf))]
+        rep.data = {"station_keeping_runs": self.keep_runs, "in_process_ms_per_step": self.loop_ms,
+                    "in_process_plant_ms_per_step": self.loop_plant_ms,
+                    "in_process_controller_ms_per_step": self.loop_ctrl_ms,
+                    "demo_runs": self.demo_runs, "ratio": ratio, "fmu": fmu}
+        return [rep]
+
+
+# -- the run -----------------------------------------------------------------------------------------------------
+
+def _machine() -> dict[str, Any]:
+    import casadi
+
+    info = {"python": platform.python_version(), "casadi": casadi.__version__, "cpus": os.cpu_count(),
+            "machine": platform.machine()}
+    try:
+        info["loadavg"] = os.getloadavg()
+    except OSError:
+        info["loadavg"] = None
+    return info
+
+
+def _parse_only(text: str | None) -> list[str]:
+    if not text:
+        return list(SECTIONS)
+    keys = [k.strip() for k in text.split(",") if k.strip()]
+    bad = [k for k in keys if k not in SECTIONS]
+    if bad:
+        raise SystemExit(f"--only: unknown section(s) {', '.join(bad)}; choose from {', '.join(SECTIONS)}")
+    return [k for k in SECTIONS if k in keys]
+
+
+def run(only: Sequence[str], repeats: int, replans: int, progress: Callable[[str], None] | None = None,
+        workdir: Path | None = None) -> tuple[list[Report], dict[str, Any]]:
+    """Run the selected sections interleaved for ``repeats`` rounds; the reports and the machine's state."""
+    say = progress or (lambda s: None)
+    before = _machine()
+    t_start = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="berth_perf_", dir=workdir) as tmp:
+        benches = []
+        methods = [m for m in ("direct", "A", "B") if "replans" in only]
+        if methods or "thesis" in only:
+            say("building the replan cases ...")
+            benches.append(("replans/thesis", ReplanBench(methods, "thesis" in only, replans)))
+        if "clipper" in only:
+            benches.append(("clipper", ClipperBench()))
+        if "obstacles" in only:
+            benches.append(("obstacles", ObstacleBench(replans)))
+        if "lockstep" in only:
+            benches.append(("lockstep", LockstepBench(Path(tmp))))
+        for r in range(repeats):
+            for name, bench in benches:
+                t0 = time.perf_counter()
+                bench.repeat(r)
+                say(f"repeat {r + 1}/{repeats}: {name} {time.perf_counter() - t0:.0f} s")
+        reports = [rep for _, bench in benches for rep in bench.reports()]
+    after = _machine()
+    meta = {"repeats": repeats, "replans": replans, "sections": list(only), "wall_s": time.perf_counter() - t_start,
+            "machine": before, "loadavg_after": after.get("loadavg")}
+    return reports, meta
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return str(o)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.perf", description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds over all sections (default 3)")
+    ap.add_argument("--only", metavar="SECTION[,..]", help=f"sections to run: {', '.join(SECTIONS)} (default all)")
+    ap.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE")
+    ap.add_argument("--replans", type=int, default=12, help="plans per replan sequence (default 12: 120 s of sim)")
+    args = ap.parse_args(argv)
+    if args.repeats < 1 or args.replans < 2:
+        ap.error("--repeats must be >= 1 and --replans >= 2")
+    only = _parse_only(args.only)
+    reports, meta = run(only, args.repeats, args.replans, progress=lambda s: print(s, file=sys.stderr, flush=True))
+    m = meta["machine"]
+    load = m.get("loadavg")
+    load_after = meta.get("loadavg_after")
+    print(f"Berth performance (issue 15): python {m['python']}, casadi {m['casadi']}, {m['cpus']} CPUs; "
+          f"{args.repeats} interleaved repeats; {meta['wall_s']:.0f} s; load average "
+          f"{'-' if load is None else ' '.join(f'{v:.2f}' for v in load)} before, "
+          f"{'-' if load_after is None else ' '.join(f'{v:.2f}' for v in load_after)} after")
+    for rep in reports:
+        print()
+        print(rep.text())
+    if args.json:
+        doc = {"meta": meta, "sections": {rep.key: {"title": rep.title, "goals": rep.goals, "data": rep.data}
+                                          for rep in reports}}
+        Path(args.json).write_text(json.dumps(doc, indent=1, default=_json_default))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
