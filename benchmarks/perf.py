@@ -165,6 +165,8 @@ class _SolveStats:
     eval_s: float = 0.0
     solve_s: float = 0.0
     known: bool = True
+    size: tuple[int, int] = (0, 0)
+    """The largest NLP solved: (variables, constraint rows)."""
 
     def add(self, other: "_SolveStats") -> None:
         self.solves += other.solves
@@ -172,6 +174,11 @@ class _SolveStats:
         self.eval_s += other.eval_s
         self.solve_s += other.solve_s
         self.known = self.known and other.known
+        self.size = max(self.size, other.size)
+
+    @property
+    def size_text(self) -> str:
+        return f"{self.size[0]}/{self.size[1]}" if self.size[0] else "-"
 
 
 def _eval_seconds(stats: dict) -> float | None:
@@ -196,7 +203,9 @@ def _solver_tap() -> Iterator[list[_SolveStats]]:
             ev = _eval_seconds(solver.stats()) if solver is not None else None
         except Exception:  # a solver without statistics: the breakdown says "-"
             ev = None
-        sink.append(_SolveStats(1, max(0, int(res.iterations)), ev or 0.0, float(res.solve_time_s), ev is not None))
+        size = (int(getattr(self, "n_variables", 0) or 0), int(getattr(self, "n_constraints", 0) or 0))
+        sink.append(_SolveStats(1, max(0, int(res.iterations)), ev or 0.0, float(res.solve_time_s), ev is not None,
+                                size))
         return res
 
     DockingOCP.solve = solve
@@ -291,6 +300,8 @@ class _ReplanCase:
         self.failures = 0
         self.stats = _SolveStats()
         self.build_s: list[float] = []
+        self.objectives: list[list[float]] = []
+        """Per repeat, each plan's objective: a replay reproduces the first repeat's plans."""
         self.method = None
         self._last_good = None
 
@@ -301,6 +312,7 @@ class _ReplanCase:
         self.method = make_method(self.sc, self.model)
         self.build_s.append(time.perf_counter() - t0)
         self._last_good = None
+        self.objectives.append([])
 
     def _next_state(self, i: int, res) -> None:
         if i + 1 < len(self.states) or i + 1 >= self.n:
@@ -331,8 +343,16 @@ class _ReplanCase:
         self.overhead.append(max(0.0, wall - float(res.solve_time_s)))
         self.iterations.append(int(res.iterations))
         self.failures += 0 if res.success else 1
+        self.objectives[-1].append(float(res.objective))
         self._next_state(i, res)
         return res
+
+    def replay_gap(self) -> float | None:
+        """Largest relative difference of a replayed plan's objective from the first repeat's (0: reproduced)."""
+        first = self.objectives[0] if self.objectives else []
+        gaps = [abs(a - b) / max(1.0, abs(b)) for rep in self.objectives[1:] for a, b in zip(rep, first)
+                if math.isfinite(a) and math.isfinite(b)]
+        return max(gaps) if gaps else None
 
     def figures(self) -> dict[str, Any]:
         s = self.stats
@@ -344,7 +364,9 @@ class _ReplanCase:
                 "eval_ms_per_iteration": _ms(s.eval_s / s.iterations) if s.iterations and s.known else None,
                 "eval_share": s.eval_s / s.solve_s if s.solve_s and s.known else None,
                 "overhead_median_ms": _ms(_median(self.overhead)), "failures": self.failures,
+                "replay_gap": self.replay_gap() if hasattr(self, "replay_gap") else None,
                 "solves": s.solves, "plans": len(self.iterations), "build_median_s": _median(self.build_s),
+                "nlp_size": s.size_text,
                 "warm_ms": [1e3 * v for v in self.warm], "first_ms": [1e3 * v for v in self.cold]}
 
 
@@ -397,14 +419,16 @@ class _ThesisCase:
         if i > 0:
             self.warm_cpu.append(time.process_time() - c0)
         ev = _eval_seconds(self.ocp.stats)
-        self.stats.add(_SolveStats(1, max(0, res.iterations), ev or 0.0, res.solve_time_s, ev is not None))
+        self.stats.add(_SolveStats(1, max(0, res.iterations), ev or 0.0, res.solve_time_s, ev is not None,
+                                   self.ocp.size))
         (self.cold if i == 0 else self.warm).append(res.solve_time_s)
         self.iterations.append(res.iterations)
         self.failures += 0 if res.success else 1
         if res.success:
             self._previous = res
         if berth_result is not None and res.success and berth_result.success:
-            self.objective_gap.append(abs(res.objective - berth_result.objective) / max(1.0, abs(berth_result.objective)))
+            ref = berth_result.objective
+            self.objective_gap.append(abs(res.objective - ref) / max(1.0, abs(ref)))
             self.paired.append(berth_result.solve_time_s / res.solve_time_s)
 
     figures = _ReplanCase.figures
@@ -448,7 +472,7 @@ class ReplanBench:
         where = f"{Path(sc.source).name if sc.source else sc.name}; {self.n} plans every {sc.planner.period_s:g} s, " \
                 f"T = {sc.planner.horizon_s:g} s, N = {sc.planner.intervals}"
         head = ["method", "warm med ms", "p95", "max", "cpu med", "first ms", "iters", "ms/iter", "eval ms/iter",
-                "eval %", "plan overhead ms", "fails"]
+                "eval %", "plan overhead ms", "fails", "NLP vars/rows"]
 
         def row(f):
             return [f["label"], f["warm_median_ms"], f["warm_p95_ms"], f["warm_max_ms"], f["warm_cpu_median_ms"],
@@ -456,7 +480,7 @@ class ReplanBench:
                     f["iterations_median"], f["ms_per_iteration"], f["eval_ms_per_iteration"],
                     None if f["eval_share"] is None else 100 * f["eval_share"],
                     f["overhead_median_ms"] if f["plans"] and f["overhead_median_ms"] is not None else "-",
-                    f"{f['failures']}/{f['plans']}"]
+                    f"{f['failures']}/{f['plans']}", f["nlp_size"]]
 
         if self.show:
             figs = [c.figures() for c in self.cases if c.label in self.show]
@@ -465,9 +489,14 @@ class ReplanBench:
                     f["label"] = "A (= hybrid)"
             rep = Report("replans", f"1. Replans, milliAmpere closed loop ({where})")
             rep.lines = _table(head, [row(f) for f in figs])
-            rep.lines.append("warm: every plan after the first (medians over plans and repeats); first: the cold "
-                             "first solve of a new method object; solve = solver wall time, summed over a plan's solves; cpu: the "
-                             "process CPU time of a warm plan (wall / cpu shows how much the machine's load stretched it)")
+            rep.lines += ["warm: every plan after the first (medians over plans and repeats); first: the cold first "
+                          "solve of a new method object;",
+                          "solve = solver wall time, summed over a plan's solves; cpu: the process CPU time of a warm "
+                          "plan (wall / cpu: how much the machine's load stretched it)"]
+            gaps = [f["replay_gap"] for f in figs if f["replay_gap"] is not None]
+            if gaps:
+                rep.lines.append(f"replayed repeats reproduce the first one's plans: largest relative objective "
+                                 f"difference {max(gaps):.1e}")
             for f in figs:
                 m = f["label"].split()[0]
                 rep.goals += [verdict(Goal(f"{m}: warm replan median", 15.0, " ms"), f["warm_median_ms"]),
@@ -535,7 +564,7 @@ class ClipperBench:
         cpu = time.process_time() - c0
         err = float(np.hypot(*(x[:2] - dock[:2])))
         err_deg = abs(math.degrees((x[2] - dock[2] + math.pi) % (2 * math.pi) - math.pi))
-        return {"solve_s": total.solve_s, "cpu_s": cpu, "segments": segments, "solves": total.solves,
+        return {"solve_s": total.solve_s, "cpu_s": cpu, "nlp_size": total.size_text, "segments": segments, "solves": total.solves,
                 "iterations": total.iterations, "eval_s": total.eval_s if total.known else None,
                 "end_error_m": err, "end_error_deg": err_deg, "statuses": statuses}
 
@@ -549,7 +578,7 @@ class ClipperBench:
                                 f"({Path(self.sc.source).name}; T = {self.sc.planner.horizon_s:g} s, "
                                 f"N = {self.sc.planner.intervals} per segment)")
         head = ["method", "total solve s", "min", "max", "cpu s", "segments", "solves", "iterations", "ms/iter",
-                "eval %", "end off dock m", "deg"]
+                "eval %", "end off dock m", "deg", "NLP vars/rows"]
         rows, data = [], {}
         for name, runs in self.runs.items():
             if not runs:
@@ -560,8 +589,10 @@ class ClipperBench:
             share = 100 * sum(ev) / sum(tot) if len(ev) == len(runs) and sum(tot) else None
             it = last["iterations"]
             rows.append([f"{name}: {'segments chained to the dock' if name == 'A' else 'first plan'}",
-                         _median(tot), min(tot), max(tot), _median([r["cpu_s"] for r in runs]), last["segments"], last["solves"], it,
-                         1e3 * last["solve_s"] / it if it else None, share, last["end_error_m"], last["end_error_deg"]])
+                         _median(tot), min(tot), max(tot), _median([r["cpu_s"] for r in runs]), last["segments"],
+                         last["solves"], it,
+                         1e3 * last["solve_s"] / it if it else None, share, last["end_error_m"], last["end_error_deg"],
+                         last["nlp_size"]])
             data[name] = {"total_solve_s": tot, "median_s": _median(tot), "eval_share": share, **last}
             rep.goals.append(verdict(Goal(f"{name}: full plan, all solves", 0.5, " s"), _median(tot)))
         rep.lines = _table(head, rows)
@@ -600,15 +631,18 @@ class ObstacleBench:
         rep = Report("obstacles", f"4. Method B's obstacle scaling ({Path(self.sc.source).name}, {self.count} "
                                   f"seeded squares of 2.5 m off the route; {self.n} plans "
                                   f"every {self.sc.planner.period_s:g} s)")
-        head = ["case", "warm med ms", "p95", "max", "cpu med", "first ms", "iters", "ms/iter", "eval %", "fails"]
+        head = ["case", "warm med ms", "p95", "max", "cpu med", "first ms", "iters", "ms/iter", "eval %", "fails",
+                "NLP vars/rows"]
         rep.lines = _table(head, [[f["label"], f["warm_median_ms"], f["warm_p95_ms"], f["warm_max_ms"],
-                                   f["warm_cpu_median_ms"], f["first_median_ms"], f["iterations_median"], f["ms_per_iteration"],
+                                   f["warm_cpu_median_ms"], f["first_median_ms"], f["iterations_median"],
+                                   f["ms_per_iteration"],
                                    None if f["eval_share"] is None else 100 * f["eval_share"],
-                                   f"{f['failures']}/{f['plans']}"] for f in figs])
+                                   f"{f['failures']}/{f['plans']}", f["nlp_size"]] for f in figs])
         ratio = _ratio(figs[1]["warm_median_ms"], figs[0]["warm_median_ms"])
         ratio_first = _ratio(figs[1]["first_median_ms"], figs[0]["first_median_ms"])
         ratio_it = _ratio(figs[1]["ms_per_iteration"], figs[0]["ms_per_iteration"])
-        rep.lines.append(f"{self.count} obstacles / none: warm median {_num(ratio)}×, first solve {_num(ratio_first)}×, "
+        rep.lines.append(f"{self.count} obstacles / none: warm median {_num(ratio)}×, first solve "
+                         f"{_num(ratio_first)}×, "
                          f"cost per iteration {_num(ratio_it)}×")
         rep.goals.append(verdict(Goal(f"B: warm median, {self.count} obstacles / none", 1.5, "×"), ratio))
         rep.data = {"cases": figs, "ratio_warm_median": ratio, "ratio_first": ratio_first,
@@ -740,13 +774,15 @@ class LockstepBench:
         rep.lines = _table(head, rows)
         rep.lines.append(f"lockstep / in-process per step: {_num(ratio)}×  (ms/step = loop_wall_time_s / steps of the "
                          "run; the demo's includes waiting for the planner)")
-        rep.lines.append(f"in-process step: plant (outputs + set_inputs + do_step) {_num(_median(self.loop_plant_ms))} ms, "
+        rep.lines.append(f"in-process step: plant (outputs + set_inputs + do_step) "
+                         f"{_num(_median(self.loop_plant_ms))} ms, "
                          f"DPController.step {_num(_median(self.loop_ctrl_ms))} ms")
         plan = [d for d in self.demo_runs if d.get("solves")]
         if plan:
             share = _median([d["solves"] * d["solve_median_s"] / d["loop_wall_s"] for d in plan
                              if d.get("solve_median_s") and d.get("loop_wall_s")])
-            rep.lines.append(f"docking demo: {plan[-1]['solves']} solves, median {_num(_ms(_median([d['solve_median_s'] for d in plan])))} "
+            med = _ms(_median([d["solve_median_s"] for d in plan]))
+            rep.lines.append(f"docking demo: {plan[-1]['solves']} solves, median {_num(med)} "
                              f"ms; solves x median / loop wall time = {_num(None if share is None else 100 * share)} % "
                              "of the run waiting for the planner (approximate)")
         rep.goals = [verdict(Goal("station keeping: lockstep / in-process", 2.0, "×"), ratio),
@@ -823,7 +859,7 @@ def _json_default(o):
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.perf", description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3, help="interleaved rounds over all sections (default 3)")
+    ap.add_argument("--repeats", type=int, default=5, help="interleaved rounds over all sections (default 5)")
     ap.add_argument("--only", metavar="SECTION[,..]", help=f"sections to run: {', '.join(SECTIONS)} (default all)")
     ap.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE")
     ap.add_argument("--replans", type=int, default=12, help="plans per replan sequence (default 12: 120 s of sim)")
