@@ -777,9 +777,9 @@ class _Run:
             self.clearance.update(np.asarray(s.t[lo:hi]), np.asarray(s.eta[lo:hi]))
             s.counted = hi
         if self.estimates:
-            nu = s.nu
+            nu, n = s.nu, len(s.nu)
             pairs = []
-            for k in sorted(k for k in list(self.estimates) if k < len(nu)):
+            for k in sorted(k for k in list(self.estimates) if k < n):
                 est = self.estimates.pop(k)
                 if k >= nu.base:
                     pairs.append((est, nu[k]))
