@@ -117,7 +117,7 @@ def default_margin(model: PlanningModel, open_loop: bool) -> float:
 
 
 def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "exit",
-                   step_deg: float = 5.0, switch_margin: float | None = None) -> list[np.ndarray]:
+                   step_deg: float = 5.0, floor: float | None = None) -> list[np.ndarray]:
     """The goal pose [x, y, psi] of the OCP towards each waypoint of ``route`` (see the module docstring).
 
     The last is the dock pose. An intermediate goal lies in its overlap, at a heading at which the hull fits
@@ -125,11 +125,11 @@ def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "ex
     ``step_deg`` steps. Its position: ``goal_point = "centroid"`` the waypoint of thesis 3.2.3 (the overlap
     centroid) when the hull fits there, else the centroid of the positions where it fits; ``"exit"`` the
     position nearest the next goal, with the heading of the leg to it. Goals are made from the dock backwards,
-    so each ``exit`` goal knows the next one. With ``switch_margin`` given, an overlap the hull fits nowhere
-    with ``margin`` to spare is fitted with the largest margin, down to ``switch_margin``, that fits: the hull as
-    far inside as the overlap allows, so both regions' OCPs (whose margins are soft) can hold it there, and the
-    switching rule fires (the route keeps only overlaps that hold it with ``switch_margin``,
-    ``MethodA.fit_margin``). If the hull fits nowhere even so, the plain waypoint.
+    so each ``exit`` goal knows the next one. With ``floor`` given, an overlap the hull fits nowhere with
+    ``margin`` to spare is fitted with the largest margin, down to ``floor``, that fits: the hull as far inside as
+    the overlap allows, so both regions' OCPs (whose margins are soft) can hold it there, and the switching rule
+    fires (the route keeps only overlaps that hold it with ``floor``, ``MethodA.fit_margin``). If the hull fits
+    nowhere even so, the plain waypoint.
     """
     if goal_point not in GOAL_POINTS:
         raise PlannerConfigError(f"goal_point must be one of {GOAL_POINTS}, got {goal_point!r}")
@@ -140,7 +140,7 @@ def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "ex
         o = route.overlaps[route.path_overlaps[j]]
         nxt = goals[0]
         goal = wp.copy()
-        margins = (margin, margin if switch_margin is None else min(margin, switch_margin))
+        margins = (margin, margin if floor is None else min(margin, floor))
         if goal_point == "centroid":
             found = _fit_first(route.hull, o, wp[2], margins, step_deg)
             if found is not None:
@@ -176,20 +176,26 @@ def admit_pose(A: np.ndarray, b: np.ndarray, hull: np.ndarray, pose, margin: flo
     2.1 m short, the Clipper for 1000 s until the time limit), and a goal in an overlap too narrow for the full
     margin (a 1.3-beam gap: ``waypoint_goals`` fits the largest margin there is), which is the goal of one leg
     and the start of the next. So on each leg the margin gives way on the rows those poses need, by what they
-    need, and nowhere else (the hull still stays inside the region itself)."""
-    need = np.max(A @ hull_at_pose(hull, pose).T, axis=1) + margin
+    need, and nowhere else, and at most by the margin: the hull still stays inside the region itself (a pose
+    that does not fit the region gives no licence to leave it; measured: a plain-waypoint fallback goal 21 m
+    outside its region, the Clipper against an obstacle)."""
+    need = np.minimum(np.max(A @ hull_at_pose(hull, pose).T, axis=1), b) + margin
     return np.where(need > b, need, b)
 
 
 def _fit_first(hull: np.ndarray, o, psi0: float, margins: tuple[float, float], step_deg: float,
                tol: float = 0.01):
     """``_fit`` with ``margins[0]``, else with the largest margin in [margins[1], margins[0]] at which the hull fits
-    (bisection to ``tol`` m); None if it fits nowhere with ``margins[1]``."""
+    (bisection to ``tol`` m); None if it fits nowhere with ``margins[1]``, even at 1 degree steps (the route's
+    fit test tries headings on another grid, so a tight overlap it keeps may fit only between this one's)."""
     hi, lo = margins
     found = _fit(hull, o, psi0, hi, step_deg)
     if found is not None or lo >= hi:
         return found
     best = _fit(hull, o, psi0, lo, step_deg)
+    if best is None and step_deg > 1.0:
+        step_deg = 1.0
+        best = _fit(hull, o, psi0, lo, step_deg)
     if best is None:
         return None
     while hi - lo > tol:
@@ -310,13 +316,14 @@ class MethodA(PlanningMethod):
 
     @property
     def fit_margin(self) -> float:
-        """What an overlap must hold the hull with to be on a route (m): the switching margin, so that a goal pose
-        inside it exists at which the switching rule fires (``waypoint_goals``). In a tighter one the goal fell
-        back to the plain centroid, which the hull does not fit at (measured: milliAmpere in clutter, an overlap
-        that held the hull with 0.02 m to spare, the vessel at rest 0.7 m short of it for 500 s). Not the OCP's
-        margin too: that is soft, and a narrow gap the hull passes with slack (the Clipper through a 1.3-beam
-        gap, margin 3.5 m, slack up to 1 m) would be dropped."""
-        return self.options.switch_margin_m
+        """What an overlap must hold the hull with to be on a route (m): the part of the OCP's margin that its slack
+        cannot buy off (margin_m - max_slack_m; the margin absorbs the open-loop replay's drift, measured 1-7 m
+        for the Clipper), and at least the switching margin, so that a goal pose inside it exists at which the
+        switching rule fires (``waypoint_goals``). Measured without it: milliAmpere in clutter, an overlap that
+        held the hull with 0.02 m to spare, the vessel at rest 0.7 m short of it for 500 s; the Clipper led
+        through an overlap that held it with 0.1 m, against an obstacle. With it the Clipper still passes a
+        1.3-beam gap (23.4 m for its 18 m beam: 2.7 m a side against 3.5 - 1.0)."""
+        return max(self.options.switch_margin_m, self.settings.margin_m - self.settings.slack_max)
 
     # -- the OCPs ------------------------------------------------------------------------------------------------
     def _ocp(self, rows: int) -> DockingOCP:
@@ -344,7 +351,7 @@ class MethodA(PlanningMethod):
             self._goals = []
             return
         self._goals = waypoint_goals(self.route, self.settings.margin_m + self.options.switch_margin_m,
-                                     self.options.resolved_goal_point, switch_margin=self.options.switch_margin_m)
+                                     self.options.resolved_goal_point, floor=self.fit_margin)
         self.legs.append(_Leg(self._route_id, 0, t))
 
     def _outside_active_region(self, pose: np.ndarray) -> bool:
