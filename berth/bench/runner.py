@@ -204,9 +204,34 @@ def _finite(v: Any) -> Any:
 
 STEP_TIMEOUT_S = 300.0
 """The step watchdog of a bench run (s of wall time per step; the scenarios' own is 30 s)."""
+INFRASTRUCTURE = ("participant_lost", "participant_stalled", "startup_failed")
+"""Exit reasons that say nothing about the planning method: a process of the run's own infrastructure lost (its
+2 s Zenoh lease ran out on a machine loaded far past its cores, measured: three runs in a row at a load of 9 on 2
+cores), stalled or not started. Such a run is run again, up to ``INFRASTRUCTURE_RETRIES`` times."""
+INFRASTRUCTURE_RETRIES = 2
 
 
 def run_one(job: dict[str, Any]) -> dict[str, Any]:
+    """``_run_once``, again (up to ``INFRASTRUCTURE_RETRIES`` times, each in a fresh folder, the lost run's kept
+    beside it as ``<run_dir>.lost-<n>``) while the run ends for a reason of ``INFRASTRUCTURE``. The record says how
+    many times it was run again and why (``retries``, ``retried_for``); a run lost every time is recorded as lost."""
+    lost: list[str] = []
+    while True:
+        rec = _run_once(job)
+        if rec.get("exit_reason") not in INFRASTRUCTURE or len(lost) >= INFRASTRUCTURE_RETRIES:
+            break
+        lost.append(str(rec.get("error") or rec["exit_reason"]))
+        run_dir = Path(job["run_dir"])
+        if run_dir.exists():
+            n = len(lost)
+            while run_dir.with_name(f"{run_dir.name}.lost-{n}").exists():  # kept from an earlier sweep
+                n += 1
+            run_dir.rename(run_dir.with_name(f"{run_dir.name}.lost-{n}"))
+    rec.update(retries=len(lost), retried_for=lost)
+    return rec
+
+
+def _run_once(job: dict[str, Any]) -> dict[str, Any]:
     """Run one job with ``berth.api.run`` and return its record (plain data). Runs wherever it is called: in a
     pool process, on a Dask worker. A run that cannot start (a scenario or plant the run refuses) is a record
     with ``exit_reason`` ``bad_input`` and the message in ``error``. A run interrupted by a signal from outside
