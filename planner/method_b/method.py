@@ -217,6 +217,11 @@ class MethodB(PlanningMethod):
         statics = [np.asarray(o.polygon, dtype=float) for o in scenario.obstacles if o.kind != "moving"]
         known = sum(1 for o in scenario.obstacles if o.kind == "known")
         settings = replace(ocp_settings(pc, len(scenario.harbor.polygon)), max_ellipses=known)
+        # Land is hard: the slack may buy off the margin, never the water's edge. B's ellipses are hard and its
+        # harbor rows soft, so with unbounded slack a plan skirting an ellipse ran 14.9 m into land and the
+        # vessel, tracking it, touched the shore (issue 14, milliAmpere, a wall's gap); bounded, that plan is
+        # infeasible, counts as a failed solve and the vessel holds.
+        settings = replace(settings, slack_max=min(settings.slack_max, settings.margin_m))
         opts = MethodBSettings(clearance_m=pc.margin_m if pc.margin_m > 0 else None)
         dynamic = policy_from_scenario(scenario, model.hull)
         return cls(model, settings, np.asarray(scenario.harbor.polygon, dtype=float), dock=scenario.dock.pose,
