@@ -53,3 +53,28 @@ def test_a_route_needs_overlaps_that_hold_the_hull_with_the_fit_margin():
     tight = plan_region_path(HARBOR, WALL, hull, start, dock, decomposition=dec, fit_margin=4.7)
     assert tight.no_path
     assert any("with 4.70 m to spare" in o.dropped for o in tight.overlaps)
+
+
+def test_a_goal_in_an_overlap_too_tight_for_the_margin_takes_the_largest_margin_that_fits():
+    """A 10 x 6 m overlap and the 5 x 2.8 m hull: 1.6 m to spare at most (along the long side). Asked for 3 m with a
+    floor of 0.1 m, the fit finds that 1.6 m (to the bisection's 0.01 m); with the floor above 1.6 m, none."""
+    from types import SimpleNamespace
+
+    from planner.method_a.method import _fit, _fit_first
+    from planner.ocp.problem import polygon_halfspaces
+
+    hull = load_vessel("milliampere").hull
+    box = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 6.0], [0.0, 6.0]])
+    A, b = polygon_halfspaces(box)
+    o = SimpleNamespace(vertices=box, A=A, b=b)
+    assert _fit(hull, o, 0.0, 3.0, 5.0) is None
+    psi, feasible, shrunk = _fit_first(hull, o, 0.0, (3.0, 0.1), 5.0)
+    reach = np.max(A @ hull_at_pose(hull, [0.0, 0.0, psi]).T, axis=1)  # each edge's reach of the hull about its CO
+    margin = float(np.max(b - reach - shrunk))  # what the fit kept to spare (shrunk = b - reach - margin)
+    extent = np.ptp(hull, axis=0)
+    best = min((10.0 - extent[0]) / 2, (6.0 - extent[1]) / 2)
+    assert best - 0.011 <= margin <= best + 1e-9
+    # every position of the feasible set keeps that margin on every edge
+    for p in feasible:
+        assert np.min(b[:, None] - A @ hull_at_pose(hull, [*p, psi]).T) >= margin - 1e-9
+    assert _fit_first(hull, o, 0.0, (3.0, best + 0.05), 5.0) is None
