@@ -169,18 +169,21 @@ def waypoint_goals(route: RegionPlan, margin: float = 0.1, goal_point: str = "ex
 
 def admit_pose(A: np.ndarray, b: np.ndarray, hull: np.ndarray, pose, margin: float) -> np.ndarray:
     """Offsets ``b`` of a region's half-spaces ``A p <= b``, each moved out just enough that the hull at ``pose``
-    fits with the OCP's inward ``margin`` (m); rows it fits already keep their value exactly.
+    fits with ``margin`` (m) to spare; rows it fits already keep their value exactly, and so do rows the hull at
+    ``pose`` crosses (a pose outside the region gives no licence to leave it).
 
-    Each leg's OCP keeps the hull ``margin`` inside its region, but the poses the leg must join may lie closer:
-    the dock (5 m off the quay, an obstacle's tangent passing 1.1 m from the hull there; the plan came to rest
-    2.1 m short, the Clipper for 1000 s until the time limit), and a goal in an overlap too narrow for the full
-    margin (a 1.3-beam gap: ``waypoint_goals`` fits the largest margin there is), which is the goal of one leg
-    and the start of the next. So on each leg the margin gives way on the rows those poses need, by what they
-    need, and nowhere else, and at most by the margin: the hull still stays inside the region itself (a pose
-    that does not fit the region gives no licence to leave it; measured: a plain-waypoint fallback goal 21 m
-    outside its region, the Clipper against an obstacle)."""
-    need = np.minimum(np.max(A @ hull_at_pose(hull, pose).T, axis=1), b) + margin
-    return np.where(need > b, need, b)
+    A leg's OCP keeps the hull ``margin_m`` inside its region, softly, but the pose the leg must reach may lie
+    closer: the dock (5 m off the quay, an obstacle's tangent passing 1.1 m from the hull there; the Clipper came
+    to rest 2.1 m short, 1000 s until the time limit), or a goal in an overlap too narrow for the full margin (a
+    1.3-beam gap, fitted with at least what the slack cannot buy, ``MethodA.fit_margin``: reached only with all
+    the slack there is, every solve was infeasible). So on each leg the margin gives way on the rows the leg's
+    goal needs, by what it needs. Only for the goal, and only for a goal inside the region: a relaxed row is
+    relaxed along the whole leg (relaxed for the pose a leg starts from, and for a plain-waypoint goal outside
+    its region, the margin came off a narrow corridor's walls and the milliAmpere touched an obstacle by 6 um in
+    the partial map)."""
+    reach = np.max(A @ hull_at_pose(hull, pose).T, axis=1)
+    need = reach + margin
+    return np.where((need > b) & (reach <= b), need, b)
 
 
 def _fit_first(hull: np.ndarray, o, psi0: float, margins: tuple[float, float], step_deg: float,
@@ -413,8 +416,6 @@ class MethodA(PlanningMethod):
         goal = self._goals[j]
         A, b = route.waypoint_halfspaces[j]
         b = admit_pose(A, b, self.model.hull, goal, self.settings.margin_m)
-        if j > 0:  # the leg starts where the previous one's goal put the hull
-            b = admit_pose(A, b, self.model.hull, self._goals[j - 1], self.settings.margin_m)
         key = (self._route_id, j)
         warm = self._warm_start(t) if key == self._goal_key else None
         self._goal_key = key
