@@ -377,18 +377,18 @@ class _ThesisCase:
 
     def __init__(self, direct: _ReplanCase):
         from benchmarks.thesis_ocp import ThesisDockingOCP, ThesisSettings
-        from planner.base import terminal_rest
+        from planner.base import ocp_settings
         from planner.direct import obstacle_free_convex_set
 
         self.direct = direct
         sc, pc = direct.sc, direct.sc.planner
         self.region = obstacle_free_convex_set(direct.world.harbor, [o.polygon for o in direct.world.obstacles],
                                                direct.states[0][:2])
-        st = ThesisSettings(horizon_s=pc.horizon_s, intervals=pc.intervals, degree=pc.degree, margin_m=pc.margin_m,
-                            slack_max=math.inf if pc.max_slack_m is None else pc.max_slack_m,
-                            terminal_rest=terminal_rest(pc), max_iter=pc.max_iterations,
-                            max_cpu_time_s=pc.max_solve_time_s)
         rows = len(sc.harbor.polygon) + len(direct.world.obstacles)  # as registry.make_method sizes direct's
+        o = ocp_settings(pc, rows)  # the scenario's OCP settings, read where the planner reads them
+        st = ThesisSettings(horizon_s=o.horizon_s, intervals=o.intervals, degree=o.degree, margin_m=o.margin_m,
+                            slack_max=o.slack_max, terminal_rest=o.terminal_rest, max_iter=o.max_iter,
+                            max_cpu_time_s=o.max_cpu_time_s)
         self.ocp = ThesisDockingOCP(direct.model, max(3, rows), st)
         self.build_s = [self.ocp.build_time_s]
         self.cold: list[float] = []
