@@ -573,6 +573,10 @@ def figure_tau(run: RunData, path: Path) -> tuple[Path | None, str]:
                 ax.set_ylabel("azimuth (deg)")
                 ax.legend(loc="best", ncol=min(len(angles), 4))
         title = "τ commanded vs achieved, thruster commands" if has_tau else "thruster commands"
+        if has_tau and all(d is None for d, _ in tau.values()):
+            title = ("τ achieved (open loop: the plan's thrust replayed, nothing commanded)"
+                     if run.scenario.control.mode == "open_loop" else "τ achieved (no τ commanded recorded)")
+            title += ", thruster commands"
         if not has_tau:
             title += f" (no τ: {run.recording_error or 'none recorded'})"
         axes[0].set_title(f"{title}\n{_title(run)}")
@@ -598,27 +602,41 @@ def figure_solves(run: RunData, path: Path) -> tuple[Path | None, str]:
     ok = np.ones(len(t), dtype=bool)
     if success is not None and len(success[0]) == len(t):
         ok = success[1] > 0.5
+    solved = s > 0  # a hold or no-path plan is published with no solve behind it (time 0)
+    ok &= solved
+    failed = solved & ~ok
+    if not solved.any():
+        return None, f"no plan of this run was solved ({len(t)} plans, all holds or no path)"
     period = run.scenario.planner.period_s
     with plt.rc_context(style):
         fig, axes = plt.subplots(2 if iters is not None else 1, 1, figsize=(7.5, 4.8 if iters is not None else 3.0),
                                  sharex=True, squeeze=False)
         a1 = axes[0, 0]
         a1.plot(t[ok], s[ok] * 1e3, "o", ms=3.5, color="tab:blue", label=f"solved ({int(ok.sum())})")
-        if (~ok).any():
-            a1.plot(t[~ok], s[~ok] * 1e3, "x", ms=6, color="tab:red", label=f"failed ({int((~ok).sum())})")
-        med = float(np.median(s)) * 1e3
+        if failed.any():
+            a1.plot(t[failed], s[failed] * 1e3, "x", ms=6, color="tab:red", label=f"failed ({int(failed.sum())})")
+        med = float(np.median(s[solved])) * 1e3
         a1.axhline(med, ls="--", lw=0.8, color="gray", label=f"median {med:.0f} ms")
-        if period * 1e3 < 3 * float(np.max(s)) * 1e3:
+        if period < 3 * float(np.max(s)):
             a1.axhline(period * 1e3, ls=":", lw=0.9, color="black", label=f"replan period {period:g} s")
         a1.set_yscale("log")
+        from matplotlib.ticker import ScalarFormatter
+
+        a1.yaxis.set_major_formatter(ScalarFormatter())
         a1.set_ylabel("solve time (ms)")
         pl = run.summary.get("planner") or {}
-        a1.set_title(f"planner solves: {len(t)} plans, method {pl.get('method', run.method)}, "
-                     f"{pl.get('solver') or ''} {pl.get('linear_solver') or ''}\n{_title(run)}".replace("  ", " "))
+        names = [str(pl.get("method", run.method))]
+        for key in ("solver", "linear_solver"):
+            v = pl.get(key)
+            v = [x for x in (v if isinstance(v, list) else [v]) if x and x not in ("hold", "none")]
+            names += [", ".join(map(str, v))] if v else []
+        held = f", {int((~solved).sum())} without a solve (hold, no path)" if (~solved).any() else ""
+        a1.set_title(f"planner solves: {int(solved.sum())} of {len(t)} plans{held}; {', '.join(names)}\n{_title(run)}")
         a1.legend(loc="best")
         if iters is not None:
             a2 = axes[1, 0]
-            a2.plot(iters[0], iters[1], "s", ms=3, color="tab:purple", label="iterations")
+            keep = np.isin(iters[0], t[solved]) if len(iters[0]) == len(t) else np.ones(len(iters[0]), dtype=bool)
+            a2.plot(iters[0][keep], iters[1][keep], "s", ms=3, color="tab:purple", label="iterations")
             a2.set_ylabel("iterations")
             a2.legend(loc="best")
         axes[-1, 0].set_xlabel("sim time (s)")
