@@ -20,6 +20,8 @@ COMMANDS = {
     "plant": ("plant.__main__", "the plant participant (steps the plant FMU in its own process)"),
     "build-fmus": ("fmus.build", "build the vessel FMUs into build/fmus"),
     "bench": ("berth.bench.__main__", "planning methods side by side on seeded harbors (run, report, harbors)"),
+    "review": ("berth.review", "look at a finished run: the Rerun viewer, --web in a browser, --png figures"),
+    "compare": ("berth.compare", "runs side by side: a table of their summaries and their trajectories overlaid"),
 }
 
 
