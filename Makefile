@@ -26,7 +26,8 @@ $(FMU_STAMP): $(STAMP) $(FMU_SOURCES)
 fmus: $(FMU_STAMP)
 
 # The main job: the milliAmpere docks at the quay (planner + DP controller + FMU), into runs/demo. Then the
-# other shipped demos, each into its own runs/demo-* folder.
+# other shipped demos, each into its own runs/demo-* folder; a line per run, then each run's figures
+# (runs/demo*/figures/*.png, ~2 s a run).
 DEMOS := milliampere_station_keeping clipper_station_keeping clipper_open_harbor milliampere_thrusters_wind
 
 demo: fmus
@@ -35,6 +36,10 @@ demo: fmus
 	  $(PY) -m berth.cli run scenarios/$$s.toml --out runs/demo-$$s --run-id demo-$$s || exit $$?; \
 	done
 	@$(PY) -m orchestrator.report runs/demo $(addprefix runs/demo-,$(DEMOS))
+	@for d in runs/demo $(addprefix runs/demo-,$(DEMOS)); do \
+	  echo "figures of $$d (berth review $$d --png):"; \
+	  $(PY) -m berth.cli review $$d --png || exit $$?; \
+	done
 
 # Two pytest-xdist workers for every test whose outcome does not depend on wall time (unit tests, lockstep runs:
 # their trajectories are the same on a loaded machine); then the `serial` ones (watchdogs, signals, timeouts, and
