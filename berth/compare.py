@@ -18,12 +18,15 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 from .figures import (DOCK, RunData, RunDirError, _en, _patch, _style, draw_harbor, draw_obstacles, hull_outline,
-                      load_run, north_up)
+                      load_run, north_up, save)
 
 __all__ = ["main", "rows", "Column", "COLUMNS", "markdown", "text_table", "write_csv", "figure_overlay",
            "same_harbor", "run_names"]
@@ -155,7 +158,7 @@ def same_harbor(runs: Sequence[RunData]) -> bool:
     return len({_harbor_key(r) for r in runs}) == 1
 
 
-def figure_overlay(runs: Sequence[RunData], names: Sequence[str], path: Path) -> Path:
+def figure_overlay(runs: Sequence[RunData], names: Sequence[str]) -> "Figure":
     """The runs' tracks on the harbor, north up, a colour per run (start o, end hull filled in the colour)."""
     plt, style = _style()
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -201,10 +204,7 @@ def figure_overlay(runs: Sequence[RunData], names: Sequence[str], path: Path) ->
         handles, labels = ax.get_legend_handles_labels()
         unique = dict(zip(labels, handles))  # one "quay" entry, however many harbors
         ax.legend(unique.values(), unique.keys(), loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def _default_out(run_dirs: Sequence[Path]) -> Path:
@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\nNote: {n}")
     (out / "compare.md").write_text(markdown(table, notes))
     write_csv(table, out / "compare.csv")
-    figure_overlay(runs, [r["run"] for r in table], out / "trajectories.png")
+    save(figure_overlay(runs, [r["run"] for r in table]), out / "trajectories.png")
     print()
     for name in ("compare.md", "compare.csv", "trajectories.png"):
         print(f"{name}: {out / name}")

@@ -24,12 +24,15 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Sequence
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 __all__ = ["RunDirError", "RunData", "Recording", "load_run", "write_figures", "FIGURES", "draw_harbor",
-           "draw_obstacles", "north_up", "hull_outline", "snapshot_interval", "snapshot_indices"]
+           "draw_obstacles", "north_up", "hull_outline", "snapshot_interval", "snapshot_indices", "Skip", "DRAW", "save"]
 
 FIGURES = ("trajectory", "eta", "nu", "tau", "solves")
 TRAJECTORY_COLUMNS = ("t", "x", "y", "psi", "u", "v", "r")
@@ -381,11 +384,16 @@ def _style():
                  "legend.fontsize": 7.5, "legend.framealpha": 0.85, "savefig.dpi": 130}
 
 
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path)
-    import matplotlib.pyplot as plt
+class Skip(Exception):
+    """A figure this run has no data for: the reason, printed instead of a blank figure."""
 
+
+def save(fig, path: Path) -> Path:
+    """Lay out, write (at the figures' resolution) and close ``fig``."""
+    plt, style = _style()
+    with plt.rc_context(style):
+        fig.tight_layout()
+        fig.savefig(path)
     plt.close(fig)
     return path
 
@@ -418,7 +426,7 @@ def _waypoints(rec: Recording) -> list[tuple[float | None, np.ndarray]]:
     return [row for entity in rec.find("waypoints") for row in rec.points(entity) if len(row[1])]
 
 
-def figure_trajectory(run: RunData, path: Path) -> Path:
+def figure_trajectory(run: RunData) -> "Figure":
     """Figure (a): the run on the harbor, north up."""
     plt, style = _style()
     sc, t, eta, hull = run.scenario, run.t, run.eta, run.hull
@@ -467,7 +475,7 @@ def figure_trajectory(run: RunData, path: Path) -> Path:
         north_up(ax, np.vstack([poly, eta[:, :2]]))
         ax.set_title(_title(run))
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
-    return _save(fig, path)
+    return fig
 
 
 def _dock_lines(ax, t, values, labels, colours):
@@ -481,7 +489,7 @@ def _reached(ax, run: RunData) -> None:
         ax.axvline(float(t), color=DOCK, lw=0.9, ls=":", label=f"dock reached ({float(t):.1f} s)")
 
 
-def figure_eta(run: RunData, path: Path) -> Path:
+def figure_eta(run: RunData) -> "Figure":
     """Figure (b): position (m) and heading (deg) over sim time."""
     plt, style = _style()
     t, eta, dock = run.t, run.eta, run.scenario.dock.pose
@@ -503,10 +511,10 @@ def figure_eta(run: RunData, path: Path) -> Path:
         a2.set_ylabel("heading (deg)")
         a2.set_xlabel("sim time (s)")
         a2.legend(loc="best")
-    return _save(fig, path)
+    return fig
 
 
-def figure_nu(run: RunData, path: Path) -> Path:
+def figure_nu(run: RunData) -> "Figure":
     """Figure (c): body velocities over sim time."""
     plt, style = _style()
     t, nu = run.t, run.nu
@@ -521,7 +529,7 @@ def figure_nu(run: RunData, path: Path) -> Path:
         a2.set_ylabel("yaw rate (deg/s)")
         a2.set_xlabel("sim time (s)")
         a2.legend(loc="best")
-    return _save(fig, path)
+    return fig
 
 
 def _is_angle(run: RunData, name: str) -> bool:
@@ -529,7 +537,7 @@ def _is_angle(run: RunData, name: str) -> bool:
     return unit in ("rad", "deg") or (not unit and name.lower().startswith(("alpha", "azimuth", "angle")))
 
 
-def figure_tau(run: RunData, path: Path) -> tuple[Path | None, str]:
+def figure_tau(run: RunData) -> "Figure":
     """Figure (d): τ commanded against achieved (from the recording) and the thruster commands applied (from the
     journal; azimuths in deg). Skipped only when there is neither."""
     plt, style = _style()
@@ -544,7 +552,7 @@ def figure_tau(run: RunData, path: Path) -> tuple[Path | None, str]:
     angles = [n for n in run.commands if _is_angle(run, n) and np.isfinite(run.commands[n]).any()]
     if not has_tau and not forces and not angles:
         why = run.recording_error or "the recording holds no controller/tau"
-        return None, f"no τ in the recording ({why}) and no thruster commands in trajectory.csv"
+        raise Skip(f"no τ in the recording ({why}) and no thruster commands in trajectory.csv")
     panels = (["X", "Y", "N"] if has_tau else []) + (["forces"] if forces else []) + (["angles"] if angles else [])
     with plt.rc_context(style):
         fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 1.9 * len(panels) + 0.8), sharex=True, squeeze=False)
@@ -581,20 +589,20 @@ def figure_tau(run: RunData, path: Path) -> tuple[Path | None, str]:
             title += f" (no τ: {run.recording_error or 'none recorded'})"
         axes[0].set_title(f"{title}\n{_title(run)}")
         axes[-1].set_xlabel("sim time (s)")
-    return _save(fig, path), ""
+    return fig
 
 
-def figure_solves(run: RunData, path: Path) -> tuple[Path | None, str]:
+def figure_solves(run: RunData) -> "Figure":
     """Figure (e): each plan's solve time over sim time (failed ones marked) and its iterations."""
     if "planner" not in run.scenario.roles:
-        return None, "no planner in this run (control only)"
+        raise Skip("no planner in this run (control only)")
     rec = run.recording
     if rec is None:
-        return None, f"the solve times are only in the recording: {run.recording_error}"
+        raise Skip(f"the solve times are only in the recording: {run.recording_error}")
     E = _entity()
     times = rec.scalars(f"{E.solve}/time_s")
     if times is None:
-        return None, f"{run.path / 'recording.rrd'} holds no {E.solve}/time_s"
+        raise Skip(f"{run.path / 'recording.rrd'} holds no {E.solve}/time_s")
     iters = rec.scalars(f"{E.solve}/iterations")
     success = rec.scalars(f"{E.solve}/success")
     plt, style = _style()
@@ -606,7 +614,7 @@ def figure_solves(run: RunData, path: Path) -> tuple[Path | None, str]:
     ok &= solved
     failed = solved & ~ok
     if not solved.any():
-        return None, f"no plan of this run was solved ({len(t)} plans, all holds or no path)"
+        raise Skip(f"no plan of this run was solved ({len(t)} plans, all holds or no path)")
     period = run.scenario.planner.period_s
     with plt.rc_context(style):
         fig, axes = plt.subplots(2 if iters is not None else 1, 1, figsize=(7.5, 4.8 if iters is not None else 3.0),
@@ -640,7 +648,12 @@ def figure_solves(run: RunData, path: Path) -> tuple[Path | None, str]:
             a2.set_ylabel("iterations")
             a2.legend(loc="best")
         axes[-1, 0].set_xlabel("sim time (s)")
-    return _save(fig, path), ""
+    return fig
+
+
+DRAW = {"trajectory": figure_trajectory, "eta": figure_eta, "nu": figure_nu, "tau": figure_tau,
+        "solves": figure_solves}
+"""Figure name -> the function drawing it (a matplotlib Figure, or ``Skip`` with the reason)."""
 
 
 def write_figures(run: RunData, out_dir: str | Path | None = None) -> list[tuple[str, Path | None, str]]:
@@ -648,12 +661,14 @@ def write_figures(run: RunData, out_dir: str | Path | None = None) -> list[tuple
     out = Path(out_dir) if out_dir is not None else run.path / "figures"
     out.mkdir(parents=True, exist_ok=True)
     done: list[tuple[str, Path | None, str]] = []
-    for name, draw in (("trajectory", figure_trajectory), ("eta", figure_eta), ("nu", figure_nu),
-                       ("tau", figure_tau), ("solves", figure_solves)):
+    for name, draw in DRAW.items():
         target = out / f"{name}.png"
-        result = draw(run, target)
-        path, why = result if isinstance(result, tuple) else (result, "")
-        if path is None and target.exists():
-            target.unlink()  # a figure of an earlier run into the same folder would pass for this one's
-        done.append((name, path, why))
+        try:
+            fig = draw(run)
+        except Skip as why:
+            if target.exists():
+                target.unlink()  # a figure of an earlier run into the same folder would pass for this one's
+            done.append((name, None, str(why)))
+            continue
+        done.append((name, save(fig, target), ""))
     return done
