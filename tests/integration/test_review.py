@@ -1,0 +1,267 @@
+"""``berth review`` and ``berth compare`` on fresh real runs: the figures, the table, the web viewer (served, and
+opened in headless Chromium where Debian's chromium and chromium-driver are installed: ``make browser``).
+
+Runs, once per module (lockstep, ~40 s of CPU in all on this machine): the milliAmpere past three obstacles with
+method A and with method B (both dock), and the Northern Clipper station keeping (no planner, azimuth thrusters).
+"""
+from __future__ import annotations
+
+import base64
+import csv
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from _berth import ROOT, berth, env_for, explain, run_once
+
+pytestmark = [pytest.mark.integration, pytest.mark.slow]
+
+S = ROOT / "scenarios"
+sys.path.insert(0, str(ROOT / "tests" / "unit"))
+from test_figures import assert_not_blank  # noqa: E402  (the one definition of "not blank")
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, fmu_dir) -> dict[str, Path]:
+    base = tmp_path_factory.mktemp("review")
+    out = {}
+    for name, scenario, changes in (("A", "milliampere_obstacles_closed_loop.toml", {"method": "A"}),
+                                    ("B", "milliampere_obstacles_closed_loop.toml", {"method": "B"}),
+                                    ("sk", "clipper_station_keeping.toml", {})):
+        (base / name).mkdir()
+        r = run_once(base / name, S / scenario, fmu_dir=fmu_dir, **changes)
+        assert r.exit_code == 0, explain(r)
+        out[name] = r.run_dir
+    return out
+
+
+def _figures(res: subprocess.CompletedProcess) -> dict[str, str]:
+    """name -> path or 'skipped: why', from ``berth review --png``'s lines."""
+    return dict(line.split(": ", 1) for line in res.stdout.splitlines() if ": " in line)
+
+
+@pytest.mark.parametrize("method", ["A", "B"])
+def test_review_png_of_a_docking_run(runs, fmu_dir, method):
+    run_dir = runs[method]
+    res = berth("review", run_dir, "--png", fmu_dir=fmu_dir, check_rc=0)
+    got = _figures(res)
+    assert sorted(got) == ["eta", "nu", "solves", "tau", "trajectory"], res.stdout
+    for name, path in got.items():
+        assert path == str(run_dir / "figures" / f"{name}.png")
+        assert_not_blank(Path(path))
+    import matplotlib.pyplot as plt
+
+    from berth import figures
+
+    run = figures.load_run(run_dir)
+    fig = figures.figure_trajectory(run)
+    ax = fig.axes[0]
+    poly = np.asarray(run.scenario.harbor.polygon)
+    assert ax.get_xlim()[0] <= poly[:, 1].min() and ax.get_xlim()[1] >= poly[:, 1].max()
+    assert ax.get_ylim()[0] <= poly[:, 0].min() and ax.get_ylim()[1] >= poly[:, 0].max()
+    track = next(line for line in ax.get_lines() if line.get_label() == "simulated track")
+    np.testing.assert_allclose(track.get_ydata(), run.eta[:, 0])  # north up: x on the vertical axis
+    labels = {h.get_label() for h in ax.get_legend().legend_handles}
+    # the route each method searched, read back from this run's recording
+    want = "route (method A)" if method == "A" else "road-map path (method B)"
+    assert any(lab.startswith(want) for lab in labels), labels
+    assert "waypoints" in labels and "first plan (t = 0 s)" in labels
+    plt.close(fig)
+    # the solves figure holds every solve the summary counts
+    rec = run.recording
+    t, s = rec.scalars("planner/solve/time_s")
+    assert int((s > 0).sum()) == run.summary["planner"]["solves"]
+
+
+def test_review_png_of_station_keeping(runs, fmu_dir):
+    run_dir = runs["sk"]
+    got = _figures(berth("review", run_dir, "--png", fmu_dir=fmu_dir, check_rc=0))
+    assert got["solves"] == "skipped: no planner in this run (control only)"
+    assert not (run_dir / "figures" / "solves.png").exists()
+    for name in ("trajectory", "eta", "nu", "tau"):
+        assert_not_blank(Path(got[name]))
+    import matplotlib.pyplot as plt
+
+    from berth import figures
+
+    fig = figures.figure_tau(figures.load_run(run_dir))
+    ylabels = [ax.get_ylabel() for ax in fig.axes]
+    assert ylabels[:3] == ["X (N)", "Y (N)", "N (N·m)"] and ylabels[-1] == "azimuth (deg)", ylabels
+    plt.close(fig)
+
+
+def test_compare_a_and_b(runs, fmu_dir, tmp_path):
+    out = tmp_path / "cmp"
+    res = berth("compare", runs["A"], runs["B"], "--out", out, fmu_dir=fmu_dir, check_rc=0)
+    assert "different harbors" not in res.stdout
+    with open(out / "compare.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    for row, key in zip(rows, ("A", "B")):
+        s = json.loads((runs[key] / "summary.json").read_text())
+        assert row["method"] == key == s["planner"]["method"]
+        assert row["exit_reason"] == "docked" and float(row["time_to_target_s"]) == s["time_to_target_s"]
+        assert float(row["min_clearance_m"]) == s["min_clearance_m"]
+        assert int(row["solves"]) == s["planner"]["solves"]
+        assert float(row["solve_p95_s"]) == s["planner"]["solve_time_s"]["p95"]
+    assert_not_blank(out / "trajectories.png")
+
+
+def _read_until(proc: subprocess.Popen, prefix: str, timeout: float) -> tuple[str, list[str]]:
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if line.startswith(prefix):
+            return line.strip(), lines
+    raise AssertionError(f"no line starting {prefix!r} within {timeout} s: {lines}")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _listening(port: int) -> bool:
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
+            return True
+    except OSError:
+        return False
+
+
+@pytest.fixture
+def served(runs, fmu_dir):
+    """``berth review RUN --web`` serving method A's run: (process, url, web port, gRPC port); stopped after."""
+    web, grpc = _free_port(), _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "berth.cli", "review", str(runs["A"]), "--web", "--port", str(web),
+                             "--grpc-port", str(grpc)], cwd=ROOT, env=env_for(fmu_dir), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        url, _ = _read_until(proc, "open ", 60)
+        yield proc, url.split(" ", 1)[1], web, grpc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def test_review_web_serves_on_localhost_and_ctrl_c_stops_it(served):
+    proc, url, web, grpc = served
+    assert url == f"http://localhost:{web}?url=rerun%2Bhttp%3A%2F%2Flocalhost%3A{grpc}%2Fproxy"
+    page = urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10).read().decode()
+    assert "Rerun" in page and "<canvas" in page
+    out = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout if shutil.which("ss") else ""
+    for port in (web, grpc):
+        assert _listening(port)
+        if out:  # bound to 127.0.0.1, not 0.0.0.0
+            assert f"127.0.0.1:{port} " in out and f"0.0.0.0:{port} " not in out, out
+    proc.send_signal(signal.SIGINT)
+    rest = proc.communicate(timeout=15)[0]
+    assert proc.returncode == 0 and "stopped" in rest
+    time.sleep(0.5)
+    assert not _listening(web) and not _listening(grpc)  # the viewer binary went with it
+
+
+CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
+
+
+class WebDriver:
+    """The few W3C WebDriver calls the test needs, over chromedriver's HTTP API (no selenium in the install)."""
+
+    def __init__(self, port: int):
+        self.base = f"http://127.0.0.1:{port}"
+        self.session = None
+
+    def _call(self, method: str, path: str, body: dict | None = None, timeout: float = 60):
+        data = None if body is None else json.dumps(body).encode()
+        req = urllib.request.Request(self.base + path, data=data, method=method,
+                                     headers={"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=timeout) as r:
+            return json.loads(r.read() or b"{}").get("value")
+
+    def start(self, profile: Path) -> None:
+        args = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--window-size=1280,800",
+                f"--user-data-dir={profile}"]
+        caps = {"capabilities": {"alwaysMatch": {"browserName": "chrome",
+                                                 "goog:chromeOptions": {"binary": CHROMIUM, "args": args}}}}
+        self.session = self._call("POST", "/session", caps, timeout=120)["sessionId"]
+
+    def get(self, url: str) -> None:
+        self._call("POST", f"/session/{self.session}/url", {"url": url}, timeout=120)
+
+    def js(self, script: str):
+        return self._call("POST", f"/session/{self.session}/execute/sync", {"script": script, "args": []})
+
+    def screenshot(self) -> bytes:
+        return base64.b64decode(self._call("GET", f"/session/{self.session}/screenshot"))
+
+    def quit(self) -> None:
+        if self.session:
+            try:
+                self._call("DELETE", f"/session/{self.session}", timeout=30)
+            except OSError:
+                pass
+
+
+@pytest.mark.serial  # a browser with a software GPU on 2 cores: nothing beside it
+@pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER), reason="Debian's chromium and chromium-driver are not "
+                    "installed (make browser)")
+def test_review_web_shows_the_recording_in_headless_chromium(served, tmp_path):
+    _, url, _, _ = served
+    port = _free_port()
+    driver_proc = subprocess.Popen([CHROMEDRIVER, f"--port={port}"], stdout=subprocess.DEVNULL,
+                                   stderr=subprocess.DEVNULL, start_new_session=True)
+    driver = WebDriver(port)
+    try:
+        deadline = time.monotonic() + 30
+        while not _listening(port):
+            assert time.monotonic() < deadline, "chromedriver did not start"
+            time.sleep(0.2)
+        driver.start(tmp_path / "profile")
+        driver.get(url)
+        # the viewer's wasm takes ~30 s to start with a software GPU here (FACTS.md): wait for the canvas and then
+        # for the recording to be drawn (a screenshot that is neither uniform nor the loading screen)
+        deadline = time.monotonic() + 150
+        shot = None
+        while time.monotonic() < deadline:
+            state = driver.js("const c = document.querySelector('canvas');"
+                              "return {canvas: !!c, w: c ? c.width : 0, h: c ? c.height : 0,"
+                              " text: document.body.innerText.slice(0, 400)};")
+            if state["canvas"] and state["w"] > 300 and state["h"] > 300:
+                png = driver.screenshot()
+                (tmp_path / "viewer.png").write_bytes(png)
+                import matplotlib.image as mpimg
+
+                img = (mpimg.imread(tmp_path / "viewer.png")[..., :3] * 255).astype(np.int64).reshape(-1, 3)
+                colours = len(np.unique(img[:, 0] << 16 | img[:, 1] << 8 | img[:, 2]))
+                if colours > 200:
+                    shot = colours
+                    break
+            time.sleep(3)
+        assert shot, f"the viewer did not draw within 150 s: {state}; last screenshot {tmp_path / 'viewer.png'}"
+        text = driver.js("return document.body.innerText;") or ""
+        assert "error" not in text.lower(), text[:500]
+        assert_not_blank(tmp_path / "viewer.png", least=1000)
+    finally:
+        driver.quit()
+        os.killpg(driver_proc.pid, signal.SIGTERM)
+        driver_proc.wait(10)
