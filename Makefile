@@ -8,7 +8,7 @@ FMU_STAMP := $(FMU_DIR)/.built
 FMU_SOURCES := $(wildcard fmus/*.py) $(wildcard fmus/data/*.toml) $(wildcard fmus/systems/*/*) $(wildcard fmus/native/*.py) $(wildcard fmus/native/src/*)
 PYTEST_ARGS ?=
 
-.PHONY: setup fmus demo demo-clipper test test-fast clean
+.PHONY: setup fmus demo demo-clipper browser test test-fast clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -41,10 +41,20 @@ demo: fmus
 	  $(PY) -m berth.cli review $$d --png || exit $$?; \
 	done
 
+# Debian's chromium and chromium-driver for the browser test of `berth review --web`
+# (tests/integration/test_review.py; skipped where they are missing). Installed when absent and apt-get can
+# (root); a machine where it cannot still runs every other test.
+browser:
+	@command -v chromium >/dev/null && command -v chromedriver >/dev/null || \
+	  { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null 2>&1 || \
+	    { apt-get update -qq >/dev/null 2>&1 && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium \
+	      chromium-driver >/dev/null 2>&1; } || \
+	    echo "make browser: could not install chromium and chromium-driver (apt-get, as root): the browser test is skipped"; }
+
 # Two pytest-xdist workers for every test whose outcome does not depend on wall time (unit tests, lockstep runs:
 # their trajectories are the same on a loaded machine); then the `serial` ones (watchdogs, signals, timeouts, and
 # the tests that run their own pool) one at a time, so nothing competes with them for the two cores.
-test: fmus
+test: fmus browser
 	$(PY) -m pytest -n 2 -m "not serial" $(PYTEST_ARGS)
 	$(PY) -m pytest -m serial $(PYTEST_ARGS)
 

@@ -260,7 +260,16 @@ def test_review_web_shows_the_recording_in_headless_chromium(served, tmp_path):
         assert shot, f"the viewer did not draw within 150 s: {state}; last screenshot {tmp_path / 'viewer.png'}"
         text = driver.js("return document.body.innerText;") or ""
         assert "error" not in text.lower(), text[:500]
-        assert_not_blank(tmp_path / "viewer.png", least=1000)
+        # the map (the blueprint's left panel) shows the recording in colour: harbor, obstacles, plan, track; the
+        # viewer's own chrome, its welcome and loading screens are grey (measured: 16,833 coloured pixels in the
+        # map of method A's run at 1280 x 800)
+        import matplotlib.image as mpimg
+
+        img = (mpimg.imread(tmp_path / "viewer.png")[..., :3] * 255).astype(int)
+        h, w = img.shape[:2]
+        panel = img[int(0.08 * h):int(0.92 * h), :int(0.6 * w)]
+        coloured = int(((panel.max(axis=-1) - panel.min(axis=-1)) > 60).sum())
+        assert coloured > 3000, f"only {coloured} coloured pixels in the map panel: {tmp_path / 'viewer.png'}"
     finally:
         driver.quit()
         os.killpg(driver_proc.pid, signal.SIGTERM)
