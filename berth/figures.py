@@ -403,7 +403,9 @@ def _title(run: RunData) -> str:
     tail = f"{s.get('exit_reason')}"
     if s.get("time_to_target_s") is not None:
         tail += f" at {s['time_to_target_s']:.1f} s"
-    return f"{s.get('scenario', run.scenario.name)} ({run.method}, {run.scenario.control.mode}): {tail}"
+    how = (f"{run.method}, {run.scenario.control.mode}" if "planner" in run.scenario.roles
+           else f"{run.scenario.control.mode}, station keeping")
+    return f"{s.get('scenario', run.scenario.name)} ({how}): {tail}"
 
 
 # -- the figures --------------------------------------------------------------------------------------------
@@ -441,8 +443,9 @@ def figure_trajectory(run: RunData) -> "Figure":
         dt = snapshot_interval(float(t[-1] - t[0]))
         snaps = snapshot_indices(t, dt)
         draw_obstacles(ax, sc, times=[t[i] for i in snaps], t_end=float(t[-1]), events=run.events)
+        target = "dock" if "planner" in sc.roles else "station-keeping target"
         ax.add_patch(_patch(hull_outline(hull, sc.dock.pose), facecolor=DOCK, edgecolor="black", lw=0.6, alpha=0.6,
-                            zorder=3, label="dock"))
+                            zorder=3, label=target))
         rec = run.recording
         if rec is not None:
             routes = _routes(rec)
@@ -462,20 +465,46 @@ def figure_trajectory(run: RunData) -> "Figure":
                 e, n = _en(plans[0][1][0])
                 ax.plot(e, n, ls="-.", color=PLAN, lw=1.0, zorder=3,
                         label=f"first plan (t = {plans[0][0] or 0.0:.0f} s)")
-        for k, i in enumerate(snaps):
-            ax.add_patch(_patch(hull_outline(hull, eta[i]), facecolor="none", edgecolor=HULL, lw=0.6, alpha=0.8,
-                                zorder=4, label=f"hull every {dt:.0f} s" if k == 0 else None))
-        e, n = _en(eta[:, :2])
-        ax.plot(e, n, color=TRACK, lw=1.3, zorder=4, label="simulated track")
-        ax.add_patch(_patch(hull_outline(hull, eta[-1]), facecolor="#d62728", edgecolor="black", lw=0.6, alpha=0.7,
-                            zorder=5, label=f"end ({t[-1]:.1f} s)"))
-        ax.plot([eta[0, 1]], [eta[0, 0]], marker="o", ms=6, color="white", markeredgecolor="black", zorder=6,
-                label="start")
-        ax.plot([eta[-1, 1]], [eta[-1, 0]], marker="X", ms=7, color="#d62728", markeredgecolor="black", zorder=6)
+        _draw_vessel(ax, t, eta, hull, snaps, dt, labels=True)
         north_up(ax, np.vstack([poly, eta[:, :2]]))
         ax.set_title(_title(run))
         ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
+        # a run that keeps to a corner of a large harbor (station keeping: the Clipper within 40 m in 600 m) gets
+        # a zoomed inset of where it went, the same drawing at a readable scale
+        near = np.vstack([eta[:, :2], hull_outline(hull, sc.dock.pose)]
+                         + [hull_outline(hull, eta[i]) for i in (*snaps, len(eta) - 1)])
+        lo, hi = near.min(axis=0), near.max(axis=0)
+        if float(max(hi - lo)) < 0.2 * float(max(span)):
+            mid = (lo + hi) / 2  # the inset in the corner of the axes farthest from what it zooms into
+            centre = poly.min(axis=0) + span / 2
+            inset = ax.inset_axes([0.02 if mid[1] > centre[1] else 0.52, 0.52 if mid[0] < centre[0] else 0.02,
+                                   0.46, 0.46])
+            inset.set_facecolor(WATER)
+            inset.grid(False)
+            inset.add_patch(_patch(hull_outline(hull, sc.dock.pose), facecolor=DOCK, edgecolor="black", lw=0.6,
+                                   alpha=0.6, zorder=3))
+            _draw_vessel(inset, t, eta, hull, snaps, dt, labels=False)
+            north_up(inset, np.vstack([lo, hi]), pad=0.12)
+            inset.set_xlabel("")
+            inset.set_ylabel("")
+            inset.tick_params(labelsize=6)
+            inset.set_title("zoomed", fontsize=7, pad=2)
+            ax.indicate_inset_zoom(inset, edgecolor="black", alpha=0.6)
     return fig
+
+
+def _draw_vessel(ax, t, eta, hull, snaps, dt, labels: bool) -> None:
+    """The hull at each snapshot, the track, the end hull, start and end marks."""
+    for k, i in enumerate(snaps):
+        ax.add_patch(_patch(hull_outline(hull, eta[i]), facecolor="none", edgecolor=HULL, lw=0.6, alpha=0.8,
+                            zorder=4, label=f"hull every {dt:.0f} s" if k == 0 and labels else None))
+    e, n = _en(eta[:, :2])
+    ax.plot(e, n, color=TRACK, lw=1.3, zorder=4, label="simulated track" if labels else None)
+    ax.add_patch(_patch(hull_outline(hull, eta[-1]), facecolor="#d62728", edgecolor="black", lw=0.6, alpha=0.7,
+                        zorder=5, label=f"end ({t[-1]:.1f} s)" if labels else None))
+    ax.plot([eta[0, 1]], [eta[0, 0]], marker="o", ms=6, color="white", markeredgecolor="black", zorder=6,
+            label="start" if labels else None)
+    ax.plot([eta[-1, 1]], [eta[-1, 0]], marker="X", ms=7, color="#d62728", markeredgecolor="black", zorder=6)
 
 
 def _dock_lines(ax, t, values, labels, colours):
