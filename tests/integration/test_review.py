@@ -78,9 +78,15 @@ def test_review_png_of_a_docking_run(runs, fmu_dir, method):
     assert "waypoints" in labels and "first plan (t = 0 s)" in labels
     plt.close(fig)
     # the solves figure holds every solve the summary counts
+    from messages.recording import ENTITY
+
     rec = run.recording
-    t, s = rec.scalars("planner/solve/time_s")
+    t, s = rec.scalars(f"{ENTITY.solve}/time_s")
     assert int((s > 0).sum()) == run.summary["planner"]["solves"]
+    # what is read back from the recording is in harbor coordinates (x north, y east), as the journal: the first
+    # plan starts at the start pose
+    first_plan = rec.strips(ENTITY.plan_path)[0][1][0]
+    assert np.hypot(*(first_plan[0] - np.asarray(run.scenario.start.pose[:2]))) < 0.5, first_plan[0]
 
 
 def test_review_png_of_station_keeping(runs, fmu_dir):

@@ -133,9 +133,11 @@ def test_eta_and_nu_panels_are_separate_with_units(run_dir):
 def test_solves_are_the_recorded_plans_and_match_the_summary(run_dir):
     import matplotlib.pyplot as plt
 
+    from messages.recording import ENTITY
+
     run = load_run(run_dir)
     rec = run.recording
-    t, s = rec.scalars("planner/solve/time_s")
+    t, s = rec.scalars(f"{ENTITY.solve}/time_s")
     solved = s[s > 0]
     pl = run.summary["planner"]
     assert len(solved) == pl["solves"]
