@@ -2,7 +2,9 @@
 opened in headless Chromium where Debian's chromium and chromium-driver are installed: ``make browser``).
 
 Runs, once per module (lockstep, ~40 s of CPU in all on this machine): the milliAmpere past three obstacles with
-method A and with method B (both dock), and the Northern Clipper station keeping (no planner, azimuth thrusters).
+method A and with method B (both dock), and the Northern Clipper station keeping (no planner, azimuth thrusters);
+for the web viewer, the first 60 s of method A. The browser test took 37-108 s here (3 of 3 passed, the wasm
+viewer's start-up on a software GPU on a loaded 2-core machine): it is ``serial``.
 """
 from __future__ import annotations
 
@@ -149,11 +151,21 @@ def _listening(port: int) -> bool:
         return False
 
 
+@pytest.fixture(scope="module")
+def web_run(tmp_path_factory, fmu_dir) -> Path:
+    """A short run of its own for the web viewer (the first 60 s of method A past the obstacles: ~3 s of CPU), so
+    the serial browser test does not run the three scenarios of ``runs`` again in its own process."""
+    base = tmp_path_factory.mktemp("web")
+    r = run_once(base, S / "milliampere_obstacles_closed_loop.toml", fmu_dir=fmu_dir, method="A", max_time_s=60)
+    assert r.exit_reason == "time_limit" and (r.run_dir / "recording.rrd").is_file(), explain(r)
+    return r.run_dir
+
+
 @pytest.fixture
-def served(runs, fmu_dir):
-    """``berth review RUN --web`` serving method A's run: (process, url, web port, gRPC port); stopped after."""
+def served(web_run, fmu_dir):
+    """``berth review RUN --web`` serving ``web_run``: (process, url, web port, gRPC port); stopped after."""
     web, grpc = _free_port(), _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "berth.cli", "review", str(runs["A"]), "--web", "--port", str(web),
+    proc = subprocess.Popen([sys.executable, "-m", "berth.cli", "review", str(web_run), "--web", "--port", str(web),
                              "--grpc-port", str(grpc)], cwd=ROOT, env=env_for(fmu_dir), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
@@ -268,7 +280,7 @@ def test_review_web_shows_the_recording_in_headless_chromium(served, tmp_path):
         assert "error" not in text.lower(), text[:500]
         # the map (the blueprint's left panel) shows the recording in colour: harbor, obstacles, plan, track; the
         # viewer's own chrome, its welcome and loading screens are grey (measured: 16,833 coloured pixels in the
-        # map of method A's run at 1280 x 800)
+        # map of method A's whole docking run in a 1280 x 800 window)
         import matplotlib.image as mpimg
 
         img = (mpimg.imread(tmp_path / "viewer.png")[..., :3] * 255).astype(int)
