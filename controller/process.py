@@ -29,7 +29,7 @@ import rerun as rr
 from fmus.params import load_vessel
 from plant.interface import command_roles
 from messages.participant import Participant, ParticipantArgs, serve
-from messages.recording import ENTITY
+from messages.recording import ENTITY, is_azimuth
 from messages.types import Plan, PlanAck, ThrusterCommand, VesselState
 
 from .allocation import TauAllocator
@@ -48,6 +48,8 @@ class _Columns:
     """Per-instant values buffered for Rerun ``send_columns``."""
 
     names: tuple[str, ...]
+    degrees: tuple[int, ...] = ()
+    """The columns (indexes) recorded in degrees (the values are radians)."""
 
     def __post_init__(self):
         self.t: list[float] = []
@@ -113,12 +115,14 @@ class ControllerLoop:
         self.cols = {
             ENTITY.tau: _Columns(("X", "Y", "N")),
             ENTITY.tau_achieved: _Columns(("X", "Y", "N")),
-            ENTITY.commands: _Columns(self.command_names),
-            ENTITY.tracking_error: _Columns(("x", "y", "psi")),
+            ENTITY.commands: _Columns(self.command_names, tuple(i for i, n in enumerate(self.command_names)
+                                                                if is_azimuth(n))),
+            ENTITY.tracking_error: _Columns(("x", "y", "psi_deg"), (2,)),
         }
         if self.observer is not None:
-            self.cols[ENTITY.nu_hat] = _Columns(("u", "v", "r"))
+            self.cols[ENTITY.nu_hat] = _Columns(("u", "v", "r_deg_s"), (2,))
         self._flushed_t = 0.0
+        self._styled = False
 
     def plan_needed(self, step: int) -> int | None:
         """The step of the plan that must be applied before answering ``step`` (lockstep), or None."""
@@ -234,7 +238,7 @@ class ControllerLoop:
             self.last = cmd
             self.cols[ENTITY.commands].add(st.t, [values[n] for n in self.command_names])
             self.cols[ENTITY.tau_achieved].add(st.t, tau)
-            if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
+            if self._flush_due(st.t):
                 self.flush(st.t)
             return cmd
         out = self.dp.step(np.asarray(st.eta), np.asarray(st.nu), self.reference.at(st.t))
@@ -246,7 +250,7 @@ class ControllerLoop:
         self.cols[ENTITY.tau_achieved].add(st.t, out.tau_achieved)
         self.cols[ENTITY.commands].add(st.t, [cmd.values[n] for n in self.command_names])
         self.cols[ENTITY.tracking_error].add(st.t, out.eta_error)
-        if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
+        if self._flush_due(st.t):
             self.flush(st.t)
         return cmd
 
@@ -265,13 +269,32 @@ class ControllerLoop:
             state["allocator"] = {**state.get("allocator", {}), "alpha": alpha}
             self.dp.set_state(state)
 
+    def _flush_due(self, t: float) -> bool:
+        """``flush_every_s`` of sim time since the last segment, or a live view's wall-clock cut
+        (``Recorder.wall_due``)."""
+        rec = self.p.recorder
+        return t - self._flushed_t >= rec.flush_every_s or bool(getattr(rec, "wall_due", lambda: False)())
+
+    def _style(self) -> None:
+        """Series names that tell desired from achieved τ in their shared panel (static, once)."""
+        self._styled = True
+        rec = self.p.recorder
+        for path, what in ((ENTITY.tau, "desired"), (ENTITY.tau_achieved, "achieved")):
+            for axis in ("X", "Y", "N"):
+                rec.log(f"{path}/{axis}", rr.SeriesLines(names=f"{axis} {what}",
+                                                         widths=2.0 if what == "desired" else 1.0), static=True)
+
     def flush(self, t: float | None = None) -> None:
         rec = self.p.recorder
+        if not self._styled:
+            self._style()
         for path, c in self.cols.items():
             if not c.t:
                 continue
             tc = [rec.time_column(np.asarray(c.t))]
             data = np.vstack(c.rows)
+            if c.degrees:
+                data[:, list(c.degrees)] = np.degrees(data[:, list(c.degrees)])
             for j, name in enumerate(c.names):
                 rec.send_columns(f"{path}/{name}", tc, rr.Scalars.columns(scalars=data[:, j]))
             c.t.clear()

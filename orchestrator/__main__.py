@@ -34,6 +34,30 @@ def parse_pace(text: str) -> tuple[str, float | None]:
         raise argparse.ArgumentTypeError(f"--pace {exc}") from None
 
 
+def _viewer_url(text: str) -> str:
+    from messages.recording import check_viewer_url
+
+    try:
+        return check_viewer_url(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _live_env(args) -> dict[str, str]:
+    """The orchestrator's environment for ``--view``, ``--view-connect`` and ``--quiet``: ``berth.api.run`` starts it
+    with this process's environment."""
+    from messages.recording import LIVE_VIEW_ENV
+
+    from .progress import PROGRESS_ENV
+
+    env = {}
+    if args.view or args.view_connect:
+        env[LIVE_VIEW_ENV] = args.view_connect or "spawn"
+    if args.quiet:
+        env[PROGRESS_ENV] = "0"
+    return env
+
+
 def build_parser(prog: str = "berth run") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description="Run one co-simulation scenario.")
     p.add_argument("scenario", type=Path, nargs="?",
@@ -53,6 +77,13 @@ def build_parser(prog: str = "berth run") -> argparse.ArgumentParser:
     p.add_argument("--max-time", type=float, default=None, metavar="S", help="override run.max_time_s")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="wall-clock limit: interrupt the run after S seconds (summary and recording written)")
+    view = p.add_mutually_exclusive_group()
+    view.add_argument("--view", action="store_true",
+                      help="open a Rerun viewer and stream every process's data to it while the run goes")
+    view.add_argument("--view-connect", type=_viewer_url, default=None, metavar="URL",
+                      help="stream the run to a Rerun viewer already running (the rerun+http://HOST:PORT/proxy "
+                           "address `rerun` prints)")
+    p.add_argument("--quiet", action="store_true", help="no progress line on the terminal")
     p.add_argument("--resolved", type=Path, default=None, help=argparse.SUPPRESS)
     """The orchestrator child's input: the run's scenario.json, written by berth.api.run."""
     add_zenoh_args(p)
@@ -90,6 +121,7 @@ def _run(args) -> int:
         build_parser().error("the scenario file is required")
     pace, factor = args.pace if args.pace else (None, None)
     zopts = zenoh_options_from_args(args)
+    os.environ.update(_live_env(args))  # this process ends with the run
     try:
         result = run(args.scenario, plant=args.fmu, method=args.method, max_time_s=args.max_time, pace=pace,
                      realtime_factor=factor, spawn=not args.no_spawn, plant_place=args.plant,

@@ -47,7 +47,8 @@ from messages.bus import Bus, ZenohOptions, free_tcp_endpoint, zenoh_args
 from messages.codec import MAX_SEGMENT_BYTES
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
-from messages.recording import (ENTITY, Recorder, default_blueprint, file_sink, merge_segments,
+from messages.recording import (COLORS, ENTITY, SNAPSHOT_EVERY_S, Recorder, default_blueprint, event_level,
+                                file_sink, live_view_from_env, log_map_frame, merge_segments,
                                 parse_segment_attachment)
 from messages.scenario import Scenario, load_scenario, scenario_to_dict, with_overrides
 from messages.types import Event, ParticipantInfo, Plan, RunInfo, ThrusterCommand, VesselState
@@ -126,6 +127,8 @@ class _Collector:
         self.disk_full = False
         self.final: set[str] = set()
         self.cond = threading.Condition()
+        self.forward = None
+        """Called with each segment file written (the live view, ``messages.recording.LiveView.forward``)."""
 
     def on_segment(self, key: str, payload: bytes, attachment: bytes | None) -> None:
         meta = parse_segment_attachment(attachment)
@@ -147,6 +150,9 @@ class _Collector:
                 self.disk_full = True  # the segments written stay; no more are kept
                 _log.error("disk full: recording segment %d of %s not written (%s); no further segments are kept",
                            seq, role, self.parts_dir)
+            else:
+                if self.forward is not None:
+                    self.forward(path)
         if final:
             with self.cond:
                 self.final.add(role)
@@ -557,6 +563,10 @@ class _Run:
         field eta | nu (index) or feedback | extras (name); set from the first sample."""
         self.command_entities: list[str] = []
         """plant/<component>/<input> of each command role, for a system (the command as the component gets it)."""
+        self.progress = None
+        """The terminal's progress line (``orchestrator.progress``), or None."""
+        self.live = None
+        """The live view (``messages.recording.LiveView``), or None."""
 
     # -- events -----------------------------------------------------------------------------------
     def event(self, kind: str, message: str = "", source: str = "orchestrator", publish: bool = True, **data):
@@ -577,8 +587,12 @@ class _Run:
                             "message": ev.message, **({"data": ev.data} if ev.data else {})})
         self.journal.event(self.events[-1])
         self.recorder.set_time(ev.t)
-        self.recorder.log(ENTITY.events, rr.TextLog(f"[{ev.source}] {ev.kind}: {ev.message}",
-                                                    level="WARN" if ev.kind.endswith(("lost", "stalled", "error", "failed", "collision")) else "INFO"))
+        self.recorder.log(ENTITY.events, rr.TextLog(f"[{ev.source}] {ev.kind}: {ev.message}", level=event_level(ev.kind)))
+        i = ev.data.get("obstacle") if ev.kind == "detection" else None
+        if isinstance(i, int) and 0 <= i < len(self.sc.obstacles) and self.sc.obstacles[i].kind == "hidden":
+            self.recorder.log(f"{ENTITY.obstacles}/hidden/{i}", rr.LineStrips2D(
+                [_closed(self.sc.obstacles[i].polygon)], colors=[COLORS["seen"]], radii=[0.15],
+                labels=[f"{self.sc.obstacles[i].name or i} (seen)"]))
 
     # -- setup ------------------------------------------------------------------------------------
     def setup_plant(self) -> None:
@@ -638,16 +652,24 @@ class _Run:
         self.plan_stats.append({"step": plan.step, "plan_id": plan.plan_id, "status": plan.status, **plan.stats})
 
     def log_static(self) -> None:
+        """The blueprint, the north-up map frame, the harbor, the dock and the obstacles by kind: known ones static;
+        hidden ones at t = 0 in the unseen style (grey, thin), drawn again in the seen style when the sensor's
+        ``detection`` event comes (``_record_event``); moving ones at every step (``flush_series``)."""
         rec, sc = self.recorder, self.sc
-        rec.rec.send_blueprint(default_blueprint(self.components()))
-        rec.log(ENTITY.harbor, rr.LineStrips2D([_closed(sc.harbor.polygon)], colors=[[40, 120, 200]]), static=True)
-        colors = {"known": [200, 60, 40], "hidden": [150, 60, 150]}
+        rec.rec.send_blueprint(default_blueprint(self.components(), tuple(self.params.commands)))
+        log_map_frame(rec)
+        rec.log(ENTITY.harbor, rr.LineStrips2D([_closed(sc.harbor.polygon)], colors=[COLORS["harbor"]]), static=True)
         for i, ob in enumerate(sc.obstacles):
-            if ob.kind != "moving":
-                rec.log(f"{ENTITY.obstacles}/{i}", rr.LineStrips2D([_closed(ob.polygon)], colors=[colors[ob.kind]]),
-                        static=True)
+            label = [ob.name or str(i)]
+            if ob.kind == "known":
+                rec.log(f"{ENTITY.obstacles}/known/{i}", rr.LineStrips2D([_closed(ob.polygon)], colors=[COLORS["known"]],
+                                                                          labels=label), static=True)
+            elif ob.kind == "hidden":
+                rec.set_time(0.0)
+                rec.log(f"{ENTITY.obstacles}/hidden/{i}", rr.LineStrips2D(
+                    [_closed(ob.polygon)], colors=[COLORS["hidden"]], radii=[0.05], labels=[f"{label[0]} (hidden)"]))
         dock = hull_vertices(np.array([sc.dock.pose]), self.params.hull)[0]
-        rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[[60, 180, 60]]), static=True)
+        rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[COLORS["dock"]]), static=True)
 
     def components(self) -> tuple[str, ...]:
         """The components of a system plant (from its interface: component.variable names), else ()."""
@@ -712,7 +734,7 @@ class _Run:
 
     def record_state(self, st: VesselState, nu) -> None:
         self.series.add(st.t, st.eta, nu)
-        if st.t - self.series.t[self.series.sent] >= self.recorder.flush_every_s:
+        if st.t - self.series.t[self.series.sent] >= self.recorder.flush_every_s or self.recorder.wall_due():
             self.flush_series()
 
     def flush_series(self) -> None:
@@ -727,10 +749,17 @@ class _Run:
         hulls = hull_vertices(eta, self.params.hull)
         hulls = np.concatenate([hulls, hulls[:, :1]], axis=1)
         self.recorder.send_columns(ENTITY.hull, tc, rr.LineStrips2D.columns(strips=list(hulls)))
-        for j, name in enumerate(("x", "y", "psi")):
+        every = max(int(round(SNAPSHOT_EVERY_S / self.h)), 1)
+        for k in range(-(-lo // every) * every, hi, every):  # the hull every SNAPSHOT_EVERY_S, kept on the map
+            self.recorder.set_time(t[k - lo])
+            self.recorder.log(f"{ENTITY.snapshots}/{int(round(t[k - lo])):06d}", rr.LineStrips2D(
+                [hulls[k - lo]], colors=[COLORS["snapshot"]], labels=[f"{t[k - lo]:.0f} s"]))
+        for j, name in enumerate(("x", "y")):
             self.recorder.send_columns(f"{ENTITY.eta}/{name}", tc, rr.Scalars.columns(scalars=eta[:, j]))
-        for j, name in enumerate(("u", "v", "r")):
-            self.recorder.send_columns(f"{ENTITY.nu}/{name}", tc, rr.Scalars.columns(scalars=nu[:, j]))
+        self.recorder.send_columns(f"{ENTITY.eta}/psi_deg", tc, rr.Scalars.columns(scalars=np.degrees(eta[:, 2])))
+        for j, name in enumerate(("u", "v", "r_deg_s")):
+            self.recorder.send_columns(f"{ENTITY.nu}/{name}", tc,
+                                       rr.Scalars.columns(scalars=np.degrees(nu[:, j]) if j == 2 else nu[:, j]))
         dx = eta[:, 0] - self.sc.dock.pose[0]
         dy = eta[:, 1] - self.sc.dock.pose[1]
         dpsi = np.degrees(np.abs((eta[:, 2] - self.sc.dock.pose[2] + np.pi) % (2 * np.pi) - np.pi))
@@ -740,7 +769,8 @@ class _Run:
         if est:
             te = self.recorder.time_column(np.array([k * self.h for k, _ in est]))
             err = np.array([e for _, e in est]) - nu[[k - lo for k, _ in est]]
-            for j, name in enumerate(("u", "v", "r")):
+            err[:, 2] = np.degrees(err[:, 2])
+            for j, name in enumerate(("u", "v", "r_deg_s")):
                 self.recorder.send_columns(f"{ENTITY.nu_error}/{name}", [te], rr.Scalars.columns(scalars=err[:, j]))
         if self.plant_channels and len(s.plant) >= hi:
             values = np.asarray(s.plant[lo:hi], dtype=float)
@@ -756,11 +786,14 @@ class _Run:
         for i, ob in enumerate(self.sc.obstacles):
             if ob.kind == "moving":  # ground truth, at every step
                 strips = [_closed(obstacle_polygon_at(ob, ti)) for ti in t]
-                self.recorder.send_columns(f"{ENTITY.obstacles}/{i}", tc, rr.LineStrips2D.columns(strips=strips))
+                self.recorder.send_columns(f"{ENTITY.obstacles}/moving/{i}", tc, rr.LineStrips2D.columns(strips=strips))
+                if lo == 0:
+                    self.recorder.log(f"{ENTITY.obstacles}/moving/{i}", rr.LineStrips2D.from_fields(
+                        colors=[COLORS["moving"]], labels=[ob.name or str(i)]), static=True)
         start = max(lo - 1, 0)
         track = np.asarray(s.eta[start:hi])[:, :2]
         self.recorder.set_time(t[-1])
-        self.recorder.log(f"{ENTITY.track}/{lo:07d}", rr.LineStrips2D([track], colors=[[120, 120, 120]]))
+        self.recorder.log(f"{ENTITY.track}/{lo:07d}", rr.LineStrips2D([track], colors=[COLORS["track"]]))
         s.sent = hi
         self.recorder.flush(t[-1])
         self.journal.recorded(hi)
@@ -942,7 +975,7 @@ class _Run:
         latest: ThrusterCommand | None = None
         last_cmd_wall = time.monotonic()
         wall0 = time.monotonic()
-        max_steps = self.sc.max_steps if self.opts.max_time_s is None else int(self.opts.max_time_s / h + 1e-9)
+        max_steps = self.max_steps()
         while True:
             t_step0 = time.perf_counter()
             if self.guard is not None:
@@ -1003,11 +1036,16 @@ class _Run:
             t_fmu += time.perf_counter() - t1
             self.k += 1
             self.overheads.append(time.perf_counter() - t_step0 - t_fmu)
+            if self.progress is not None:
+                self.progress.update(self)
         self.sim_wall = time.monotonic() - wall0
         try:
             self.plant.set_inputs(zero)
         except PlantError:
             pass
+
+    def max_steps(self) -> int:
+        return self.sc.max_steps if self.opts.max_time_s is None else int(self.opts.max_time_s / self.h + 1e-9)
 
     def drain_events_only(self) -> None:
         while True:
@@ -1201,6 +1239,16 @@ def prepare(opts: RunOptions) -> tuple[Scenario, str, Path]:
     return sc, run_id, Path(opts.out_dir or Path("runs") / run_id)
 
 
+def _start_live_view(run: _Run) -> None:
+    """``berth run --view``/``--view-connect``: every segment written into parts/ (the orchestrator's and the
+    participants') also goes to the viewer, and segments come at least once a wall second."""
+    run.live = live_view_from_env(run.run_id, default_blueprint(commands=tuple(run.params.commands)), _log)
+    if run.live is not None:
+        run.recorder.flush_wall_s = run.recorder.flush_wall_s or 1.0
+        run.recorder.sink = run.live.sink(run.recorder.sink, run.parts, run.recorder.role)
+        run.collector.forward = run.live.forward
+
+
 def _guard_sink(run: _Run) -> None:
     """The orchestrator's recording segments: a full disk while writing one ends the run (``DiskFull``, naming the
     segment; the segment cut short is removed)."""
@@ -1266,6 +1314,7 @@ def main(opts: RunOptions) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     handler = _setup_logging(out_dir)
     run = _Run(sc, opts, run_id, out_dir)
+    _start_live_view(run)
     _guard_sink(run)
     code = EXIT_FAILURE
     try:
@@ -1310,6 +1359,9 @@ def main(opts: RunOptions) -> int:
                 code = _bad_plant(run, exc)
                 return code
         run.event("run_started", f"pace {run.pace}", participants=list(sc.roles))
+        from .progress import progress_for
+
+        run.progress = progress_for(run.max_steps() * run.h)
         run.loop()
         code = EXIT_REACHED if run.exit_reason in ("reached", "docked") else EXIT_NOT_REACHED
     except (CoSimError, PlantError) as exc:
@@ -1347,7 +1399,11 @@ def main(opts: RunOptions) -> int:
             run.exit_reason, run.failure = "internal_error", f"{type(exc).__name__}: {exc}"
         code = EXIT_FAILURE
     finally:
+        if run.progress is not None:
+            run.progress.close(run)
         summary = _finish(run, wall_start)
+        if run.live is not None:
+            run.live.close()
         if summary.get("exit_reason") == "disk_full" and code != EXIT_BAD_INPUT:
             code = EXIT_FAILURE
         if code == EXIT_REACHED and summary.get("collided"):

@@ -73,6 +73,9 @@ class DirectMethod(PlanningMethod):
     def record(self, recorder, t: float, world: World) -> None:
         import rerun as rr
 
+        from messages.recording import COLORS
+
         if self.region is not None:
             ring = np.vstack([self.region, self.region[:1]])
-            recorder.log("world/direct/region", rr.LineStrips2D([ring], colors=[[90, 200, 90]]))
+            recorder.set_time(t)
+            recorder.log("world/direct/region", rr.LineStrips2D([ring], colors=[COLORS["region"]]))

@@ -64,7 +64,7 @@ from .ocp.problem import MovingEllipse, MovingEllipseConstraint, OCPResult, hold
 from .world import Obstacle, World
 
 __all__ = ["POLICIES", "DynamicSettings", "Conflict", "is_moving", "predict", "crosses_plan", "distance_to",
-           "moving_ellipse", "DynamicPolicy", "WaitPolicy", "PredictPolicy", "make_policy", "policy_from_scenario"]
+           "moving_ellipse", "ellipse_outline", "DynamicPolicy", "WaitPolicy", "PredictPolicy", "make_policy", "policy_from_scenario"]
 
 POLICIES = ("wait", "predict")
 """Values of ``planner.dynamic_obstacles`` (and ``--dynamic-obstacles``)."""
@@ -195,6 +195,15 @@ def moving_ellipse(obstacle: Obstacle, times, clearance_m: float, chord_m: float
     return out
 
 
+def ellipse_outline(e: MovingEllipse, k: int, n: int = 48) -> np.ndarray:
+    """The closed outline (n + 1, 2) of moving ellipse ``e`` at boundary ``k`` (m)."""
+    th = np.linspace(0.0, 2 * math.pi, n + 1)
+    c, s = math.cos(e.angle), math.sin(e.angle)
+    lx, ly = e.a * np.cos(th), e.b * np.sin(th)
+    cx, cy = e.centers[k]
+    return np.column_stack([cx + c * lx - s * ly, cy + s * lx + c * ly])
+
+
 # --------------------------------------------------------------------------------------------------------------
 # Policies
 # --------------------------------------------------------------------------------------------------------------
@@ -233,6 +242,9 @@ class DynamicPolicy:
         """Ids constrained in the last solve."""
         self.ellipses: list[MovingEllipse] = []
         """The predicted ellipses of the last solve."""
+        self.predicted: list[tuple[int, np.ndarray]] = []
+        """(id, its predicted polygons at the boundaries (N+1, n, 2)) of each of ``ellipses``, for the recording."""
+        self._recorded: set[int] = set()
 
     @property
     def waiting(self) -> bool:
@@ -281,12 +293,45 @@ class DynamicPolicy:
         if previous is not None and previous.success:
             v_own = max(v_own, float(np.max(np.hypot(previous.x[:, 3], previous.x[:, 4]))))
         admit = _world_points(self.points, x0[:3])[0]
-        self.ellipses, self.included = [], []
+        self.ellipses, self.included, self.predicted = [], [], []
         for ob in movers[: self.max_count]:
             sweep = h * (float(np.hypot(*np.asarray(ob.velocity, dtype=float))) + v_own)
             self.ellipses.append(moving_ellipse(ob, ts, st.clearance_m, self.hull_chord, sweep, admit=admit))
             self.included.append(int(ob.id))
+            self.predicted.append((int(ob.id), predict(ob, ts)))
         return {"moving_ellipses": self.ellipses}
+
+    RECORDED_BOUNDARIES = 7
+    """Boundaries of the horizon drawn per predicted obstacle (first, last and evenly between)."""
+
+    def record(self, recorder, t: float) -> None:
+        """Log what the last solve assumed of each moving obstacle, at ``t`` under ``world/prediction/<id>``: its
+        predicted polygons and ellipses at ``RECORDED_BOUNDARIES`` boundaries of the horizon and the path of the
+        ellipse centres; an obstacle no longer constrained is cleared. Nothing for a scenario without moving
+        obstacles."""
+        if self.max_count <= 0:
+            return
+        import rerun as rr
+
+        from messages.recording import COLORS, ENTITY, closed
+
+        recorder.set_time(t)
+        shown: set[int] = set()
+        if len(self.predicted) == len(self.ellipses):
+            for (oid, polys), e in zip(self.predicted, self.ellipses):
+                n = len(e.centers)
+                ks = sorted(set(np.linspace(0, n - 1, min(self.RECORDED_BOUNDARIES, n)).round().astype(int)))
+                root = f"{ENTITY.prediction}/{oid}"
+                recorder.log(f"{root}/ellipses", rr.LineStrips2D([ellipse_outline(e, k) for k in ks],
+                                                                 colors=[COLORS["predicted"]], radii=[0.06]))
+                recorder.log(f"{root}/polygons", rr.LineStrips2D([closed(polys[k]) for k in ks],
+                                                                 colors=[COLORS["predicted"]], radii=[0.03]))
+                recorder.log(f"{root}/centres", rr.LineStrips2D([e.centers], colors=[COLORS["predicted"]], radii=[0.1],
+                                                                labels=[f"obstacle {oid} predicted"]))
+                shown.add(oid)
+        for oid in sorted(self._recorded - shown):
+            recorder.log(f"{ENTITY.prediction}/{oid}", rr.Clear(recursive=True))
+        self._recorded = shown
 
     def apply(self, t: float, x0, world: World, outcome: PlanOutcome, hold: HoldFn) -> PlanOutcome:
         """The outcome to return, given the method's own ``outcome`` for this call."""

@@ -19,7 +19,7 @@ import numpy as np
 import rerun as rr
 
 from messages.participant import Participant, ParticipantArgs, serve
-from messages.recording import ENTITY
+from messages.recording import COLORS, ENTITY
 from messages.types import Obstacles, Plan, PlanAck, VesselState
 
 from .base import PlanOutcome
@@ -71,6 +71,8 @@ class PlannerLoop:
         self.plan_id = 0
         self.last: Plan | None = None
         self.last_good: OCPResult | None = None
+        self.failures = 0
+        """Solves that ran and failed so far (recorded with each plan)."""
 
     def due(self, st: VesselState) -> bool:
         return st.step % self.every == 0
@@ -152,14 +154,39 @@ class PlannerLoop:
         return _Decision(plan, events)
 
     def record(self, plan: Plan) -> None:
+        """The plan's path, what it assumed of moving obstacles (``DynamicPolicy.record``), the method's geometry
+        and the solver's statistics: solve time, iterations, success (1/0), failed solves so far, and the status
+        as a text line (a warning when the solve failed, with the fallback taken)."""
         rec = self.p.recorder
         rec.set_time(plan.t)
         self.method.record(rec, plan.t, self.world)  # methods log their geometry only when it changes
-        rec.log(ENTITY.plan_path, rr.LineStrips2D([plan.eta[:, :2]], colors=[[250, 120, 30]]))
-        rec.log(f"{ENTITY.solve}/time_s", rr.Scalars(float(plan.stats.get("solve_time_s") or 0.0)))
-        rec.log(f"{ENTITY.solve}/iterations", rr.Scalars(float(plan.stats.get("iterations") or 0)))
-        rec.log(f"{ENTITY.solve}/success", rr.Scalars(1.0 if plan.stats.get("solve_success") else 0.0))
+        policy = _policy(self.method)
+        if policy is not None:
+            policy.record(rec, plan.t)
+        rec.set_time(plan.t)
+        rec.log(ENTITY.plan_path, rr.LineStrips2D([plan.eta[:, :2]], colors=[COLORS["plan"]]))
+        st = plan.stats
+        solved = st.get("solver_status") not in ("hold", "no_path", "error")
+        if solved and not st.get("solve_success"):
+            self.failures += 1
+        rec.log(f"{ENTITY.solve}/time_s", rr.Scalars(float(st.get("solve_time_s") or 0.0)))
+        rec.log(f"{ENTITY.solve}/iterations", rr.Scalars(float(st.get("iterations") or 0)))
+        rec.log(f"{ENTITY.solve}/success", rr.Scalars(1.0 if st.get("solve_success") else 0.0))
+        rec.log(f"{ENTITY.solve}/failures", rr.Scalars(float(self.failures)))
+        fallback = f", fallback {st['fallback']}" if st.get("fallback") else ""
+        time_s = st.get("solve_time_s")
+        text = (f"plan {plan.plan_id}: {st.get('solver_status')} after {st.get('iterations') or 0} iterations"
+                f"{f' in {time_s:.3f} s' if time_s is not None else ''} ({st.get('solver') or self.method.name}){fallback}")
+        rec.log(f"{ENTITY.solve}/status", rr.TextLog(text, level="INFO" if st.get("solve_success") else "WARN"))
         rec.maybe_flush(plan.t)
+
+
+def _policy(method):
+    """The moving-obstacle policy of ``method`` (the active one of a hybrid), or None."""
+    active = getattr(method, "active", None)
+    if isinstance(active, str) and callable(getattr(method, "method", None)):
+        method = method.method(active)
+    return getattr(method, "dynamic", None)
 
 
 def run_participant(p: Participant) -> int:

@@ -18,6 +18,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from messages.participant import Participant, ParticipantArgs, serve
+from messages.recording import COLORS, ENTITY
 from messages.types import ObstacleTrack, Obstacles, VesselState
 from messages.world import obstacle_polygon_at, obstacle_velocity_at
 
@@ -63,8 +64,8 @@ class SensorLoop:
         rec = self.recorder
         if rec is not None:
             rec.set_time(st.t)
-            rec.log("world/sensor/range", rr.LineStrips2D([here_circle(st.eta, self.range)], colors=[[120, 160, 255]]))
-            rec.log("sensor/detected", rr.Scalars(float(len(msg.tracks))))
+            rec.log(ENTITY.sensor_range, rr.LineStrips2D([here_circle(st.eta, self.range)], colors=[COLORS["sensor"]]))
+            rec.log(ENTITY.sensor_detected, rr.Scalars(float(len(msg.tracks))))
             rec.maybe_flush(st.t)
         return msg, new
 

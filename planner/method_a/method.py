@@ -476,6 +476,8 @@ class MethodA(PlanningMethod):
         region and goal at ``t`` (cheap: call it at every plan)."""
         import rerun as rr
 
+        from messages.recording import COLORS
+
         r = self.route
         if r is None:
             return
@@ -484,13 +486,13 @@ class MethodA(PlanningMethod):
         if self._recorded_route != self._route_id:
             self._recorded_route = self._route_id
             recorder.log(f"{_ENTITY}/regions", rr.LineStrips2D([_closed(v) for v in r.region_vertex_lists],
-                                                               colors=[[120, 160, 200]], radii=[0.05 * scale]))
+                                                               colors=[COLORS["region"]], radii=[0.05 * scale]))
             kept = r.overlap_vertex_lists
-            recorder.log(f"{_ENTITY}/overlaps", rr.LineStrips2D([_closed(v) for v in kept], colors=[[90, 200, 120]],
+            recorder.log(f"{_ENTITY}/overlaps", rr.LineStrips2D([_closed(v) for v in kept], colors=[COLORS["overlap"]],
                                                                 radii=[0.08 * scale])
                          if kept else rr.Clear(recursive=False))
             segs = r.edge_segments
-            recorder.log(f"{_ENTITY}/edges", rr.LineStrips2D(list(segs), colors=[[170, 170, 170]], radii=[0.04 * scale])
+            recorder.log(f"{_ENTITY}/edges", rr.LineStrips2D(list(segs), colors=[COLORS["graph"]], radii=[0.04 * scale])
                          if len(segs) else rr.Clear(recursive=False))
             if r.no_path:
                 for path in ("route", "waypoints"):
@@ -498,18 +500,18 @@ class MethodA(PlanningMethod):
             else:
                 g = np.asarray(self._goals)
                 recorder.log(f"{_ENTITY}/route", rr.LineStrips2D([np.vstack([r.eta0[:2], g[:, :2]])],
-                                                                 colors=[[240, 200, 40]], radii=[0.12 * scale]))
+                                                                 colors=[COLORS["route"]], radii=[0.12 * scale]))
                 recorder.log(f"{_ENTITY}/waypoints", rr.Arrows2D(
                     origins=g[:, :2], vectors=np.column_stack([np.cos(g[:, 2]), np.sin(g[:, 2])]) * 3.0 * scale,
-                    labels=[f"w{k + 1}" for k in range(len(g))], colors=[[240, 200, 40]]))
+                    labels=[f"w{k + 1}" for k in range(len(g))], colors=[COLORS["waypoints"]]))
         if r.no_path:
             for path in ("active_region", "active_goal"):
                 recorder.log(f"{_ENTITY}/{path}", rr.Clear(recursive=False))
             return
         region = r.regions[r.path[self._j]]
-        recorder.log(f"{_ENTITY}/active_region", rr.LineStrips2D([_closed(region.vertices)], colors=[[230, 60, 60]],
+        recorder.log(f"{_ENTITY}/active_region", rr.LineStrips2D([_closed(region.vertices)], colors=[COLORS["active"]],
                                                                  radii=[0.15 * scale], labels=[f"S{r.path[self._j]}"]))
-        recorder.log(f"{_ENTITY}/active_goal", rr.Points2D([self._goals[self._j][:2]], colors=[[230, 60, 60]],
+        recorder.log(f"{_ENTITY}/active_goal", rr.Points2D([self._goals[self._j][:2]], colors=[COLORS["active"]],
                                                            radii=[0.4 * scale], labels=[f"w{self._j + 1}"]))
 
 

@@ -540,24 +540,31 @@ class MethodB(PlanningMethod):
         }
 
     def record(self, recorder, t: float, world: World) -> None:
+        """Log the road map when it is built or re-built (triangles, medial axis, the A* route, waypoints, the initial
+        guess, the obstacle ellipses), on the timeline at ``t`` as method A logs its route, so a re-build after a
+        detection shows when it happened."""
         if self.roadmap is None or self._recorded_serial == self._map_serial:
             return
         import rerun as rr
 
+        from messages.recording import COLORS
+
         self._recorded_serial = self._map_serial
         rm = self.roadmap
         root = ENTITY_ROOT
-        if len(rm.triangles):
-            recorder.log(f"{root}/triangles", rr.LineStrips2D([np.vstack([tr, tr[:1]]) for tr in rm.triangles],
-                                                              colors=[[120, 120, 120]], radii=0.05), static=True)
-        if len(rm.edges):
-            recorder.log(f"{root}/medial_axis", rr.LineStrips2D([rm.nodes[list(e)] for e in rm.edges],
-                                                                colors=[[60, 160, 220]], radii=0.08), static=True)
-        recorder.log(f"{root}/astar_path", rr.LineStrips2D([rm.path] if len(rm.path) else [],
-                                                           colors=[[230, 200, 40]], radii=0.15), static=True)
-        recorder.log(f"{root}/waypoints", rr.Points2D(rm.waypoints, colors=[[230, 60, 60]], radii=0.6), static=True)
-        if self.guess is not None:
-            recorder.log(f"{root}/initial_guess", rr.LineStrips2D([self.guess[1][:, :2]], colors=[[160, 60, 220]],
-                                                                  radii=0.12), static=True)
+        recorder.set_time(t)
+        recorder.log(f"{root}/triangles", rr.LineStrips2D([np.vstack([tr, tr[:1]]) for tr in rm.triangles],
+                                                          colors=[COLORS["graph"]], radii=0.05)
+                     if len(rm.triangles) else rr.Clear(recursive=False))
+        recorder.log(f"{root}/medial_axis", rr.LineStrips2D([rm.nodes[list(e)] for e in rm.edges],
+                                                            colors=[COLORS["medial_axis"]], radii=0.08)
+                     if len(rm.edges) else rr.Clear(recursive=False))
+        recorder.log(f"{root}/route", rr.LineStrips2D([rm.path] if len(rm.path) else [],
+                                                      colors=[COLORS["route"]], radii=0.15))
+        recorder.log(f"{root}/waypoints", rr.Points2D(rm.waypoints, colors=[COLORS["waypoints"]], radii=0.6,
+                                                      labels=[f"w{k + 1}" for k in range(len(rm.waypoints))]))
+        recorder.log(f"{root}/initial_guess", rr.LineStrips2D([self.guess[1][:, :2]], colors=[COLORS["guess"]],
+                                                              radii=0.12)
+                     if self.guess is not None else rr.Clear(recursive=False))
         recorder.log(f"{root}/ellipses", rr.LineStrips2D([_ellipse_outline(e) for e in self.ellipses],
-                                                         colors=[[220, 40, 40]], radii=0.1), static=True)
+                                                         colors=[COLORS["ellipses"]], radii=0.1))

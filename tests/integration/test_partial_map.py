@@ -29,7 +29,7 @@ def test_detection_replans_and_runs_stay_deterministic(berth_run):
     assert t_seen % 10 != 0  # ... which is not a planning instant
     assert s["replans"]["reasons"]["detection"] >= 1 and s["detections"] >= 1
     rec = read_recording(r.recording)
-    assert "/world/obstacles/3" in rec  # the moving boat, at every step
+    assert "/world/obstacles/moving/3" in rec  # the moving boat, at every step
     assert "/world/sensor/range" in rec
 
 

@@ -198,7 +198,7 @@ class FakeRecorder:
         pass
 
 
-def test_record_logs_the_geometry_statically_once_per_change(ma, own):
+def test_record_logs_the_geometry_on_the_timeline_once_per_change(ma, own):
     mb = MethodB.from_scenario(own, ma)
     rec = FakeRecorder()
     mb.record(rec, 0.0, world_of(own))
@@ -206,9 +206,9 @@ def test_record_logs_the_geometry_statically_once_per_change(ma, own):
     mb.plan(0.0, x_at(own.start.pose), world_of(own))
     mb.record(rec, 0.0, world_of(own))
     paths = {p for p, _ in rec.logged}
-    assert paths == {f"{ENTITY_ROOT}/{n}" for n in ("triangles", "medial_axis", "astar_path", "waypoints",
+    assert paths == {f"{ENTITY_ROOT}/{n}" for n in ("triangles", "medial_axis", "route", "waypoints",
                                                     "initial_guess", "ellipses")}
-    assert all(static for _, static in rec.logged)
+    assert not any(static for _, static in rec.logged)  # timed: a re-built road map shows when it was built
     rec.logged.clear()
     mb.plan(10.0, mb.previous.sample([10.0])[0], world_of(own))
     mb.record(rec, 10.0, world_of(own))
