@@ -466,7 +466,9 @@ class LiveView:
         parts = urlsplit(self.url)
         self._addr = (parts.hostname, parts.port or (443 if parts.scheme == "rerun+https" else 9876))
         self.rec = rr.RecordingStream(APP_ID, recording_id=run)
-        self.rec.connect_grpc(self.url, default_blueprint=blueprint)
+        self._blueprint = blueprint
+        self._connected = False
+        """Connected on the first segment, once the viewer listens: a viewer that never does costs nothing."""
         self._thread = threading.Thread(target=self._work, name="berth-live-view", daemon=True)
         self._thread.start()
         log.info("live view: streaming run %s to the Rerun viewer at %s", run, self.url)
@@ -475,6 +477,15 @@ class LiveView:
         if self.stopped is None:
             self.stopped = why
             self.log.warning("live view stopped: %s; the run goes on and its recording is written as usual", why)
+            if self._connected and threading.current_thread() is self._thread:
+                self._disconnect()  # here, not at the end: the SDK waits up to 5 s for a viewer that went away
+
+    def _disconnect(self) -> None:
+        self._connected = False
+        try:
+            self.rec.disconnect()
+        except Exception:
+            pass
 
     def sink(self, inner: Sink, directory: Path, role: str) -> Sink:
         """``inner`` (a ``file_sink`` into ``directory``) that also hands each segment written to the viewer."""
@@ -522,6 +533,9 @@ class LiveView:
                 continue
             path, queued = item
             try:
+                if not self._connected:
+                    self.rec.connect_grpc(self.url, default_blueprint=self._blueprint)
+                    self._connected = True
                 send_chunks(RrdReader(str(path)).stream(), recording=self.rec)
                 self.rec.flush(timeout_sec=0.0)
             except Exception as exc:  # a segment cut short or a stream gone: the run's own recording is unaffected
@@ -538,14 +552,12 @@ class LiveView:
         self._thread.join(timeout_s)
         if self._thread.is_alive():
             self._stop(f"the viewer took more than {timeout_s:g} s to take the last segments")
-        try:
-            self.rec.flush(timeout_sec=2.0)
-        except Exception:
-            pass
-        try:
-            self.rec.disconnect()
-        except Exception:
-            pass
+        if self._connected:
+            try:
+                self.rec.flush(timeout_sec=2.0)
+            except Exception:
+                pass
+            self._disconnect()
         if self.lags_s:
             lags = sorted(self.lags_s)
             self.log.info("live view: %d segments sent to %s, forwarding lag median %.0f ms, max %.0f ms", self.sent,

@@ -669,7 +669,8 @@ class _Run:
                 rec.log(f"{ENTITY.obstacles}/hidden/{i}", rr.LineStrips2D(
                     [_closed(ob.polygon)], colors=[COLORS["hidden"]], radii=[0.05], labels=[f"{label[0]} (hidden)"]))
         dock = hull_vertices(np.array([sc.dock.pose]), self.params.hull)[0]
-        rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[COLORS["dock"]]), static=True)
+        rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[COLORS["dock"]], labels=["dock"]), static=True)
+        rec.log(ENTITY.hull, rr.LineStrips2D.from_fields(colors=[COLORS["hull"]]), static=True)  # its strips per step
 
     def components(self) -> tuple[str, ...]:
         """The components of a system plant (from its interface: component.variable names), else ()."""
