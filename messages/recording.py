@@ -448,6 +448,9 @@ class LiveView:
         """Per segment forwarded: wall time from being handed over to its chunks being sent."""
         self._q: queue.Queue = queue.Queue()
         self._probed = 0.0
+        self._connected = False
+        """Connected on the first segment, once the viewer listens: a viewer that never does costs nothing."""
+        self._thread: threading.Thread | None = None
         if target == "spawn":
             if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
                 self.url = None
@@ -467,8 +470,6 @@ class LiveView:
         self._addr = (parts.hostname, parts.port or (443 if parts.scheme == "rerun+https" else 9876))
         self.rec = rr.RecordingStream(APP_ID, recording_id=run)
         self._blueprint = blueprint
-        self._connected = False
-        """Connected on the first segment, once the viewer listens: a viewer that never does costs nothing."""
         self._thread = threading.Thread(target=self._work, name="berth-live-view", daemon=True)
         self._thread.start()
         log.info("live view: streaming run %s to the Rerun viewer at %s", run, self.url)
