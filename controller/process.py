@@ -122,7 +122,7 @@ class ControllerLoop:
         if self.observer is not None:
             self.cols[ENTITY.nu_hat] = _Columns(("u", "v", "r_deg_s"), (2,))
         self._flushed_t = 0.0
-        self._styled = False
+        self._styled: set[str] = set()
 
     def plan_needed(self, step: int) -> int | None:
         """The step of the plan that must be applied before answering ``step`` (lockstep), or None."""
@@ -275,22 +275,24 @@ class ControllerLoop:
         rec = self.p.recorder
         return t - self._flushed_t >= rec.flush_every_s or bool(getattr(rec, "wall_due", lambda: False)())
 
-    def _style(self) -> None:
-        """Series names that tell desired from achieved τ in their shared panel (static, once)."""
-        self._styled = True
-        rec = self.p.recorder
-        for path, what in ((ENTITY.tau, "desired"), (ENTITY.tau_achieved, "achieved")):
-            for axis in ("X", "Y", "N"):
-                rec.log(f"{path}/{axis}", rr.SeriesLines(names=f"{axis} {what}",
-                                                         widths=2.0 if what == "desired" else 1.0), static=True)
+    _SERIES = {ENTITY.tau: ("desired", 2.0), ENTITY.tau_achieved: ("achieved", 1.0)}
+    """Series names that tell desired from achieved τ in their shared panel, and line widths."""
+
+    def _style(self, path: str, names: tuple[str, ...]) -> None:
+        """The series names of ``path`` (static, once, with its first data: open loop records no desired τ)."""
+        self._styled.add(path)
+        if path in self._SERIES:
+            what, width = self._SERIES[path]
+            for axis in names:
+                self.p.recorder.log(f"{path}/{axis}", rr.SeriesLines(names=f"{axis} {what}", widths=width), static=True)
 
     def flush(self, t: float | None = None) -> None:
         rec = self.p.recorder
-        if not self._styled:
-            self._style()
         for path, c in self.cols.items():
             if not c.t:
                 continue
+            if path not in self._styled:
+                self._style(path, c.names)
             tc = [rec.time_column(np.asarray(c.t))]
             data = np.vstack(c.rows)
             if c.degrees:

@@ -670,7 +670,6 @@ class _Run:
                     [_closed(ob.polygon)], colors=[COLORS["hidden"]], radii=[0.05], labels=[f"{label[0]} (hidden)"]))
         dock = hull_vertices(np.array([sc.dock.pose]), self.params.hull)[0]
         rec.log(ENTITY.dock, rr.LineStrips2D([_closed(dock)], colors=[COLORS["dock"]], labels=["dock"]), static=True)
-        rec.log(ENTITY.hull, rr.LineStrips2D.from_fields(colors=[COLORS["hull"]]), static=True)  # its strips per step
 
     def components(self) -> tuple[str, ...]:
         """The components of a system plant (from its interface: component.variable names), else ()."""
@@ -749,7 +748,8 @@ class _Run:
         tc = [self.recorder.time_column(t)]
         hulls = hull_vertices(eta, self.params.hull)
         hulls = np.concatenate([hulls, hulls[:, :1]], axis=1)
-        self.recorder.send_columns(ENTITY.hull, tc, rr.LineStrips2D.columns(strips=list(hulls)))
+        self.recorder.send_columns(ENTITY.hull, tc, rr.LineStrips2D.columns(strips=list(hulls),
+                                                                          colors=[COLORS["hull"]] * len(hulls)))
         every = max(int(round(SNAPSHOT_EVERY_S / self.h)), 1)
         for k in range(-(-lo // every) * every, hi, every):  # the hull every SNAPSHOT_EVERY_S, kept on the map
             self.recorder.set_time(t[k - lo])
@@ -787,10 +787,11 @@ class _Run:
         for i, ob in enumerate(self.sc.obstacles):
             if ob.kind == "moving":  # ground truth, at every step
                 strips = [_closed(obstacle_polygon_at(ob, ti)) for ti in t]
-                self.recorder.send_columns(f"{ENTITY.obstacles}/moving/{i}", tc, rr.LineStrips2D.columns(strips=strips))
+                self.recorder.send_columns(f"{ENTITY.obstacles}/moving/{i}", tc, rr.LineStrips2D.columns(
+                    strips=strips, colors=[COLORS["moving"]] * len(strips)))
                 if lo == 0:
                     self.recorder.log(f"{ENTITY.obstacles}/moving/{i}", rr.LineStrips2D.from_fields(
-                        colors=[COLORS["moving"]], labels=[ob.name or str(i)]), static=True)
+                        labels=[ob.name or str(i)]), static=True)
         start = max(lo - 1, 0)
         track = np.asarray(s.eta[start:hi])[:, :2]
         self.recorder.set_time(t[-1])
