@@ -438,8 +438,11 @@ class LiveView:
     START_TIMEOUT_S = 15.0
     """How long a spawned viewer may take to listen."""
 
-    def __init__(self, run: str, target: str, blueprint=None, log: logging.Logger = _log):
+    def __init__(self, run: str, target: str, blueprint=None, log: logging.Logger = _log,
+                 viewer_log: Path | None = None):
         self.log = log
+        self.viewer_log = viewer_log
+        """Where a spawned viewer's output goes (None: nowhere)."""
         self.viewer: subprocess.Popen | None = None
         self.stopped: str | None = None
         """Why the live view stopped (None while it streams)."""
@@ -459,9 +462,15 @@ class LiveView:
                 return
             port = _free_port()
             self.url = f"rerun+http://127.0.0.1:{port}/proxy"
-            self.viewer = subprocess.Popen([*rerun_cli(), "--port", str(port), "--expect-data-soon"],
-                                           stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                           stderr=subprocess.DEVNULL, start_new_session=True, env=_cli_env())
+            out = open(viewer_log, "wb") if viewer_log is not None else subprocess.DEVNULL
+            try:
+                self.viewer = subprocess.Popen(  # its own session: a Ctrl-C ends the run, not the viewer
+                    [*rerun_cli(), "--bind", "127.0.0.1", "--port", str(port), "--expect-data-soon"],
+                    stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                    env=_cli_env())
+            finally:
+                if viewer_log is not None:
+                    out.close()
             self._deadline = time.monotonic() + self.START_TIMEOUT_S
         else:
             self.url = check_viewer_url(target)
@@ -509,7 +518,8 @@ class LiveView:
             return True
         while True:
             if self.viewer is not None and self.viewer.poll() is not None:
-                self._stop(f"the viewer this run started exited (code {self.viewer.returncode})")
+                where = f"; its output is in {self.viewer_log}" if self.viewer_log is not None else ""
+                self._stop(f"the viewer this run started exited (code {self.viewer.returncode}{where})")
                 return False
             try:
                 with socket.create_connection(self._addr, timeout=1.0):
@@ -565,14 +575,15 @@ class LiveView:
                           self.url, 1e3 * lags[len(lags) // 2], 1e3 * lags[-1])
 
 
-def live_view_from_env(run: str, blueprint=None, log: logging.Logger = _log) -> LiveView | None:
+def live_view_from_env(run: str, blueprint=None, log: logging.Logger = _log,
+                       viewer_log: Path | None = None) -> LiveView | None:
     """The live view ``berth run --view``/``--view-connect`` asked for (``LIVE_VIEW_ENV``), or None; sets
     ``LIVE_FLUSH_ENV`` for the participants this process spawns. A viewer that cannot be reached is a warning."""
     target = os.environ.get(LIVE_VIEW_ENV, "").strip()
     if not target:
         return None
     try:
-        view = LiveView(run, target, blueprint, log)
+        view = LiveView(run, target, blueprint, log, viewer_log)
     except (ValueError, OSError) as exc:
         log.warning("live view not started: %s; the run goes on and its recording is written as usual", exc)
         return None

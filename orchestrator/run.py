@@ -1244,7 +1244,8 @@ def prepare(opts: RunOptions) -> tuple[Scenario, str, Path]:
 def _start_live_view(run: _Run) -> None:
     """``berth run --view``/``--view-connect``: every segment written into parts/ (the orchestrator's and the
     participants') also goes to the viewer, and segments come at least once a wall second."""
-    run.live = live_view_from_env(run.run_id, default_blueprint(commands=tuple(run.params.commands)), _log)
+    run.live = live_view_from_env(run.run_id, default_blueprint(commands=tuple(run.params.commands)), _log,
+                                  viewer_log=run.out / "viewer.log")
     if run.live is not None:
         run.recorder.flush_wall_s = run.recorder.flush_wall_s or 1.0
         run.recorder.sink = run.live.sink(run.recorder.sink, run.parts, run.recorder.role)
