@@ -198,7 +198,8 @@ def default_blueprint(components: tuple[str, ...] = (), commands: tuple[str, ...
                 ),
                 rrb.Vertical(
                     *(series(f"τ {axis} ({unit}): desired, achieved", f"{ENTITY.tau}/{axis}",
-                             f"{ENTITY.tau_achieved}/{axis}") for axis, unit in (("X", "N"), ("Y", "N"), ("N", "N·m"))),
+                             f"{ENTITY.tau_achieved}/{axis}")
+                      for axis, unit in (("X", "N"), ("Y", "N"), ("N", "N·m"))),
                     series("thruster commands", *thrusts),
                     *([series("azimuths (deg)", *azimuths)] if azimuths else []),
                     name="Controller",
@@ -455,7 +456,8 @@ class LiveView:
         """Connected on the first segment, once the viewer listens: a viewer that never does costs nothing."""
         self._thread: threading.Thread | None = None
         if target == "spawn":
-            if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                         or os.environ.get("WAYLAND_DISPLAY")):
                 self.url = None
                 self._stop("no display to open a viewer on (DISPLAY is not set): run `rerun` where there is one "
                            "and pass its address with --view-connect, or open the recording when the run ends")

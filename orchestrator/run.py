@@ -587,7 +587,8 @@ class _Run:
                             "message": ev.message, **({"data": ev.data} if ev.data else {})})
         self.journal.event(self.events[-1])
         self.recorder.set_time(ev.t)
-        self.recorder.log(ENTITY.events, rr.TextLog(f"[{ev.source}] {ev.kind}: {ev.message}", level=event_level(ev.kind)))
+        self.recorder.log(ENTITY.events, rr.TextLog(f"[{ev.source}] {ev.kind}: {ev.message}",
+                                                    level=event_level(ev.kind)))
         i = ev.data.get("obstacle") if ev.kind == "detection" else None
         if isinstance(i, int) and 0 <= i < len(self.sc.obstacles) and self.sc.obstacles[i].kind == "hidden":
             self.recorder.log(f"{ENTITY.obstacles}/hidden/{i}", rr.LineStrips2D(
@@ -662,8 +663,8 @@ class _Run:
         for i, ob in enumerate(sc.obstacles):
             label = [ob.name or str(i)]
             if ob.kind == "known":
-                rec.log(f"{ENTITY.obstacles}/known/{i}", rr.LineStrips2D([_closed(ob.polygon)], colors=[COLORS["known"]],
-                                                                          labels=label), static=True)
+                rec.log(f"{ENTITY.obstacles}/known/{i}", rr.LineStrips2D(
+                    [_closed(ob.polygon)], colors=[COLORS["known"]], labels=label), static=True)
             elif ob.kind == "hidden":
                 rec.set_time(0.0)
                 rec.log(f"{ENTITY.obstacles}/hidden/{i}", rr.LineStrips2D(

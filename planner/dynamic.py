@@ -64,7 +64,8 @@ from .ocp.problem import MovingEllipse, MovingEllipseConstraint, OCPResult, hold
 from .world import Obstacle, World
 
 __all__ = ["POLICIES", "DynamicSettings", "Conflict", "is_moving", "predict", "crosses_plan", "distance_to",
-           "moving_ellipse", "ellipse_outline", "DynamicPolicy", "WaitPolicy", "PredictPolicy", "make_policy", "policy_from_scenario"]
+           "moving_ellipse", "ellipse_outline", "DynamicPolicy", "WaitPolicy", "PredictPolicy", "make_policy",
+           "policy_from_scenario"]
 
 POLICIES = ("wait", "predict")
 """Values of ``planner.dynamic_obstacles`` (and ``--dynamic-obstacles``)."""

@@ -175,8 +175,9 @@ class PlannerLoop:
         rec.log(f"{ENTITY.solve}/failures", rr.Scalars(float(self.failures)))
         fallback = f", fallback {st['fallback']}" if st.get("fallback") else ""
         time_s = st.get("solve_time_s")
-        text = (f"plan {plan.plan_id}: {st.get('solver_status')} after {st.get('iterations') or 0} iterations"
-                f"{f' in {time_s:.3f} s' if time_s is not None else ''} ({st.get('solver') or self.method.name}){fallback}")
+        took = f" in {time_s:.3f} s" if time_s is not None else ""
+        text = (f"plan {plan.plan_id}: {st.get('solver_status')} after {st.get('iterations') or 0} iterations{took} "
+                f"({st.get('solver') or self.method.name}){fallback}")
         rec.log(f"{ENTITY.solve}/status", rr.TextLog(text, level="INFO" if st.get("solve_success") else "WARN"))
         rec.maybe_flush(plan.t)
 

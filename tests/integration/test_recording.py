@@ -129,7 +129,8 @@ def test_panels_in_one_unit_each_heading_deg_and_yaw_rate_deg_s(run):
     for axis in ("X", "Y", "N"):  # τ desired and achieved, named apart for their shared panel
         names = {v[0] for _, v in rows(rec, f"/controller/tau/{axis}", "SeriesLines:names")}
         assert names == {f"{axis} desired"}
-        assert {v[0] for _, v in rows(rec, f"/controller/tau_achieved/{axis}", "SeriesLines:names")} == {f"{axis} achieved"}
+        achieved = {v[0] for _, v in rows(rec, f"/controller/tau_achieved/{axis}", "SeriesLines:names")}
+        assert achieved == {f"{axis} achieved"}
 
 
 def test_events_with_levels(run):
