@@ -1,8 +1,8 @@
 """The run's progress as one live line on a terminal: ``berth run``'s sim time of the limit, real-time factor,
 plans and replans, least clearance so far, rewritten in place at most ``Progress.EVERY_S`` apart.
 
-Only on a terminal: with stderr not a tty (tests, CI, ``make demo | tee``) nothing is written, and ``berth run
---quiet`` (``PROGRESS_ENV`` = 0) turns it off. Log lines that reach the terminal while the line shows clear it
+Only on a terminal: with stderr or stdout not a tty (tests, CI, ``make demo | tee``) nothing is written, and
+``berth run --quiet`` (``PROGRESS_ENV`` = 0) turns it off. Log lines that reach the terminal while the line shows clear it
 first (``_Clearing``), so they never land on top of it; the line is drawn again at the next update. The hook in
 the step loop costs one clock read per step."""
 from __future__ import annotations
@@ -56,7 +56,7 @@ class Progress:
         self._next = 0.0
         self._shown = False
         self._last = ""
-        self._handlers: list[logging.Handler] = []
+        self._handlers: list[tuple[logging.Handler, logging.Filter]] = []
         for h in logging.getLogger().handlers:
             if isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler) \
                     and getattr(h, "stream", None) in (stream, sys.stderr, sys.stdout):
@@ -115,14 +115,20 @@ class Progress:
         self._handlers.clear()
 
 
+def _tty(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
+
+
 def progress_for(t_max: float, stream: TextIO | None = None) -> Progress | None:
-    """A progress line on ``stream`` (default stderr) if it is a terminal and not switched off, else None."""
-    stream = stream if stream is not None else sys.stderr
+    """A progress line on ``stream`` (default stderr) if it and stdout are terminals and it is not switched off,
+    else None: ``make demo | tee log`` leaves stderr on the terminal, but its output is going somewhere else."""
     if os.environ.get(PROGRESS_ENV, "1") == "0":
         return None
-    try:
-        if not stream.isatty():
+    if stream is None:
+        stream = sys.stderr
+        if not _tty(sys.stdout):
             return None
-    except (AttributeError, ValueError):
-        return None
-    return Progress(stream, t_max)
+    return Progress(stream, t_max) if _tty(stream) else None

@@ -54,6 +54,20 @@ def test_no_line_on_a_pipe_and_none_with_quiet(tmp_path, fmu_dir):
     res = berth("run", OPEN, "--max-time", "20", "--out", tmp_path / "piped", fmu_dir=fmu_dir)
     assert res.returncode == 1
     assert "real time" not in res.stdout + res.stderr and "\x1b[K" not in res.stdout + res.stderr
+    # `berth run ... | tee log`: stdout a pipe, stderr still the terminal
+    master, slave = pty.openpty()
+    tee = subprocess.run([sys.executable, "-m", "berth.cli", "run", str(OPEN), "--max-time", "20", "--out",
+                          str(tmp_path / "tee")], cwd=ROOT, env=env_for(fmu_dir), stdin=slave, stderr=slave,
+                         stdout=subprocess.PIPE, timeout=300)
+    os.close(slave)
+    err = b""
+    while select.select([master], [], [], 0.2)[0]:
+        try:
+            err += os.read(master, 65536)
+        except OSError:
+            break
+    os.close(master)
+    assert tee.returncode == 1 and b"real time" not in err + tee.stdout
     rc, out = on_a_pty("run", OPEN, "--max-time", "20", "--out", tmp_path / "quiet", "--quiet", fmu_dir=fmu_dir)
     assert rc == 1, out[-3000:]
     assert "real time" not in out and "\x1b[K" not in out
