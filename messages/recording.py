@@ -202,6 +202,7 @@ def default_blueprint(components: tuple[str, ...] = (), commands: tuple[str, ...
                       for axis, unit in (("X", "N"), ("Y", "N"), ("N", "N·m"))),
                     series("thruster commands", *thrusts),
                     *([series("azimuths (deg)", *azimuths)] if azimuths else []),
+                    series("tracking error (m, deg)", f"{ENTITY.tracking_error}/**"),
                     name="Controller",
                 ),
                 rrb.Vertical(
@@ -212,7 +213,6 @@ def default_blueprint(components: tuple[str, ...] = (), commands: tuple[str, ...
                     name="Planner",
                 ),
                 rrb.Vertical(
-                    series("tracking error (m, deg)", f"{ENTITY.tracking_error}/**"),
                     series("ν estimate error (m/s, deg/s)", f"{ENTITY.nu_error}/**"),
                     series("obstacles in sensor range", ENTITY.sensor_detected),
                     name="Observer & sensor",
