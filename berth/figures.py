@@ -189,7 +189,7 @@ class Recording:
     """A recording.rrd's chunks by entity path, with the few read-backs the figures need.
 
     Entities are named as ``messages.recording.ENTITY`` (the contract between the processes and what reads
-    their recordings); the method-specific geometry (``world/method_a/route``, ``world/method_b/astar_path``,
+    their recordings); the method-specific geometry (``world/method_a/route``, ``world/method_b/route``,
     ``.../waypoints``) is found by its last path element, so a method added later is drawn too.
     """
 
@@ -434,11 +434,13 @@ def _routes(rec: Recording) -> list[tuple[float | None, np.ndarray, str]]:
     for suffix, what in (("route", "route"), ("astar_path", "road-map path")):  # in GEOMETRY
         for entity in rec.find(suffix):
             method = entity.split("/")[1]
+            # B's route is its road-map path (``astar_path`` in recordings before issue 16)
+            label = "road-map path" if method == "method_b" else what
             method = f"method {method[7:].upper()}" if method.startswith("method_") else method.replace("_", " ")
             for t, strips in rec.strips(entity):
                 for s in strips:
                     if len(s) >= 2:
-                        out.append((t, s, f"{what} ({method})"))
+                        out.append((t, s, f"{label} ({method})"))
     return out
 
 
