@@ -283,7 +283,7 @@ class ControllerLoop:
 
 def run_participant(p: Participant) -> int:
     loop = ControllerLoop(p)
-    states: queue.Queue = p.bus.subscribe_queue(p.bus.keys.state, VesselState)
+    states = p.bus.inbox(p.bus.keys.state, VesselState)  # the per-step path: read here, no callback thread
     plans: queue.Queue = p.bus.subscribe_queue(p.bus.keys.plan, Plan)
     p.bus.subscribe(p.bus.keys.plan_ack, PlanAck, plans.put)
     pending: dict[int, Plan | PlanAck] = {}

@@ -9,22 +9,30 @@ frozen process is noticed in about two seconds rather than ten.
 A bus opened with the run's secret (every Berth process) logs in to Zenoh as its role, signs everything it
 publishes and drops, with a rate-limited log line, every sample whose signature, sender role or event source
 does not check out (``messages.auth``).
+
+The lockstep's per-step messages (state, command) are read with an ``Inbox``: a Zenoh ring channel read on the
+thread that waits for them, instead of a callback on Zenoh's Python thread handing each message to a
+``queue.Queue``. That takes one thread hand-off off each hop of the step's round trip (measured with
+``benchmarks.bench_lockstep``: see the module docstring there).
 """
 from __future__ import annotations
 
 import argparse
 import json
 import logging
+import math
 import os
 import queue
 import shutil
 import socket
 import tempfile
 import threading
+import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Generic, TypeVar
 
 import zenoh
 
@@ -41,12 +49,22 @@ __all__ = [
     "zenoh_config",
     "free_tcp_endpoint",
     "Bus",
+    "Inbox",
+    "INBOX_CAPACITY",
+    "WAKE_TICK_S",
 ]
 
 T = TypeVar("T")
 _log = logging.getLogger("berth.bus")
 
 DEFAULT_LEASE_MS = 2000
+INBOX_CAPACITY = 1024
+"""Samples an ``Inbox`` holds before the oldest is dropped. A lockstep participant has at most a few messages of a
+key in flight (the awaited one and re-sends), so only a flood fills it; a ring (unlike a FIFO channel) never
+blocks Zenoh's receive thread on a slow reader, and a lockstep message lost to a flood comes again (the
+orchestrator re-sends an unanswered state every ``orchestrator.run.RESEND_S``, answers are idempotent)."""
+WAKE_TICK_S = 0.05
+"""How often the waker looks for an ``Inbox.get`` whose timeout has passed: a timeout returns up to this late."""
 
 
 @dataclass(frozen=True)
@@ -247,19 +265,25 @@ class Bus:
             pub.put(payload, attachment=attachment)
 
     # -- subscribing ------------------------------------------------------------------------------
+    def receive(self, sample: zenoh.Sample, cls: type[T]) -> T | None:
+        """The valid ``cls`` message in ``sample``: signature and sender checked (``_check``), decoded and validated
+        (``codec``), an event's source its sender's role; None (logged, rate-limited) for anything else."""
+        payload, key_s = sample.payload.to_bytes(), str(sample.key_expr)
+        ok, role, _ = self._check(key_s, payload, _attachment(sample))
+        if not ok:
+            return None
+        msg = safe_decode(payload, cls, key_s, self.log, self.rejected)
+        if msg is not None and role is not None and cls is Event and msg.source != role:
+            self.rejected.warn((key_s, "source"), "rejected a sample on %s: source %r sent by role %r",
+                               key_s, getattr(msg, "source", None), role)
+            return None
+        return msg
+
     def subscribe(self, key: str, cls: type[T], callback: Callable[[T], None]) -> Any:
         """Call ``callback(msg)`` for every valid ``cls`` message on ``key``; malformed ones are logged."""
 
         def handler(sample: zenoh.Sample) -> None:
-            payload, key_s = sample.payload.to_bytes(), str(sample.key_expr)
-            ok, role, _ = self._check(key_s, payload, _attachment(sample))
-            if not ok:
-                return
-            msg = safe_decode(payload, cls, key_s, self.log, self.rejected)
-            if msg is not None and role is not None and cls is Event and msg.source != role:
-                self.rejected.warn((key_s, "source"), "rejected a sample on %s: source %r sent by role %r",
-                                   key_s, getattr(msg, "source", None), role)
-                return
+            msg = self.receive(sample, cls)
             if msg is not None:
                 try:
                     callback(msg)
@@ -275,6 +299,12 @@ class Bus:
         q: queue.Queue = queue.Queue()
         self.subscribe(key, cls, q.put)
         return q
+
+    def inbox(self, key: str, cls: type[T], capacity: int = INBOX_CAPACITY) -> "Inbox[T]":
+        """Every valid ``cls`` message on ``key``, read on the waiting thread (``Inbox``): the per-step path."""
+        box = Inbox(self, key, cls, capacity)
+        self._keep.append(box)
+        return box
 
     def subscribe_raw(self, key: str, callback: Callable[[str, bytes, bytes | None], None]) -> Any:
         """Raw bytes (and attachment) of every sample on ``key``, for binary payloads."""
@@ -373,6 +403,112 @@ class Bus:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Inbox(Generic[T]):
+    """The valid ``cls`` messages of one key, received on the thread that reads them.
+
+    A Zenoh ring channel (``INBOX_CAPACITY``) read with ``recv``, which waits without the GIL: Zenoh's receive
+    thread hands the sample straight to the waiting thread, where a subscriber callback would go through
+    zenoh-python's callback thread and a ``queue.Queue`` first (two hand-offs per message instead of one). Every
+    sample is checked as ``Bus.subscribe`` checks it (signature, sender's role, schema), on the reading thread.
+
+    It reads like a ``queue.Queue``: ``get(timeout=)`` and ``get_nowait()`` raise ``queue.Empty``, so
+    ``Participant.incoming`` and the orchestrator's waits take either. ``recv`` has no timeout in zenoh-python 1.x:
+    a blocked ``get`` whose timeout has passed is woken by the module's waker thread (every ``WAKE_TICK_S``), which
+    puts an empty sample on the key for this session only (``Locality.SESSION_LOCAL``; no other session sees it),
+    and ``wake()`` does the same at once (the orchestrator calls it when a loss or an event arrives on its other
+    inbox); ``get`` then raises ``queue.Empty``. An empty unsigned sample is only ever a wake-up: it is never a message, and a peer that sent one
+    (it would have to pass the run's Zenoh login) could only make a waiting reader look at its clock."""
+
+    def __init__(self, bus: Bus, key: str, cls: type[T], capacity: int = INBOX_CAPACITY):
+        self.bus, self.key, self.cls = bus, key, cls
+        self._sub = bus.session.declare_subscriber(key, zenoh.handlers.RingChannel(capacity))
+        self._deadline: float | None = None
+        """Monotonic time at which a ``get`` blocked in ``recv`` wants to be woken; None when none is blocked."""
+        self._closed = False
+
+    def get(self, block: bool = True, timeout: float | None = None) -> T:
+        """The next valid message; ``queue.Empty`` once ``timeout`` seconds have passed without one (or at once
+        with ``block=False``), when ``wake()`` was called (maybe before the timeout: callers loop, as they do on a
+        ``queue.Queue``), or when the inbox is closed."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        sub = self._sub
+        while True:
+            if self._closed:
+                raise queue.Empty
+            sample = sub.try_recv()
+            if sample is None:
+                if not block or (deadline is not None and time.monotonic() >= deadline):
+                    raise queue.Empty
+                self._deadline = deadline if deadline is not None else math.inf
+                _waker.watch(self)
+                try:
+                    sample = sub.recv()
+                except zenoh.ZError:  # undeclared while waiting (the bus closed)
+                    self._closed = True
+                    raise queue.Empty from None
+                finally:
+                    self._deadline = None
+            if not sample.payload.to_bytes() and sample.attachment is None:
+                raise queue.Empty  # a wake-up: the caller looks at its clock and its other sources
+            msg = self.bus.receive(sample, self.cls)
+            if msg is not None:
+                return msg
+
+    def get_nowait(self) -> T:
+        return self.get(block=False)
+
+    def wake(self) -> None:
+        """Wake a ``get`` blocked on this inbox, so that it looks at its timeout (and its caller at its other
+        sources) now."""
+        if self._deadline is not None and not self._closed:
+            try:
+                self.bus.session.put(self.key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+            except Exception:  # the session is closing
+                pass
+
+    def undeclare(self) -> None:
+        self._closed = True
+        self.wake()
+        try:
+            self._sub.undeclare()
+        except Exception:
+            pass
+
+
+class _Waker:
+    """One daemon thread for every ``Inbox`` of the process: every ``WAKE_TICK_S`` it wakes the blocked ``get``
+    calls whose timeout has passed. It sleeps a fixed tick rather than being told each deadline, so a ``get`` costs
+    no thread hand-off; it only runs while some inbox exists."""
+
+    def __init__(self) -> None:
+        self._boxes: "weakref.WeakSet[Inbox]" = weakref.WeakSet()
+        self._lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+
+    def watch(self, box: Inbox) -> None:
+        if box in self._boxes and self._thread is not None:
+            return
+        with self._lock:
+            self._boxes.add(box)
+            if self._thread is None or not self._thread.is_alive():
+                self._thread = threading.Thread(target=self._run, name="berth-inbox-waker", daemon=True)
+                self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            time.sleep(WAKE_TICK_S)
+            now = time.monotonic()
+            with self._lock:
+                boxes = list(self._boxes)
+            for box in boxes:
+                d = box._deadline
+                if d is not None and d <= now:
+                    box.wake()
+
+
+_waker = _Waker()
 
 
 def _attachment(sample: Any) -> bytes | None:

@@ -132,8 +132,9 @@ class Participant:
             self.orchestrator_lost.set()
         return self.ended.is_set() or self.orchestrator_lost.is_set()
 
-    def incoming(self, q: "queue.Queue"):
-        """Messages from ``q`` until the run ends: every one in lockstep, the newest one in realtime."""
+    def incoming(self, q):
+        """Messages from ``q`` (a ``queue.Queue`` or a ``messages.bus.Inbox``) until the run ends: every one in
+        lockstep, the newest one in realtime."""
         while not self.should_stop():
             try:
                 msg = q.get(timeout=0.2)

@@ -66,7 +66,8 @@ class RemotePlant:
         self.timeout_s = sc.run.step_timeout_s
         self.bus = None
         self.supervisor = None
-        self._q: queue.Queue = queue.Queue()
+        self._q = None
+        """The plant's samples (``messages.bus.Inbox``), from ``attach``."""
         self._inputs: list[float] = [0.0] * len(self.interface.commands)
         self._last: PlantSample | None = None
         self.fmu = None
@@ -75,7 +76,7 @@ class RemotePlant:
     def attach(self, bus) -> None:
         """Subscribe to the plant's samples (before the participants start)."""
         self.bus = bus
-        bus.subscribe(bus.keys.plant_sample, PlantSample, self._q.put)
+        self._q = bus.inbox(bus.keys.plant_sample, PlantSample)  # the per-step path: read on the waiting thread
 
     def died_loading(self, supervisor) -> PlantConfigError:
         """The bad-FMU error (exit 2) of a plant participant that died before its first sample: while it loaded

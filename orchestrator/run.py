@@ -32,7 +32,7 @@ import threading
 import time
 import uuid
 from array import array
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -43,7 +43,7 @@ from shapely.geometry import Polygon
 
 from fmus.params import load_vessel
 from messages.auth import RunSecret, SecretError
-from messages.bus import Bus, ZenohOptions, free_tcp_endpoint, zenoh_args
+from messages.bus import Bus, Inbox, ZenohOptions, free_tcp_endpoint, zenoh_args
 from messages.codec import MAX_SEGMENT_BYTES
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
@@ -500,6 +500,19 @@ def _setup_logging(out_dir: Path) -> logging.Handler:
     return fh
 
 
+class _Mail(queue.Queue):
+    """The run's inbox of events and losses (``("event", ev)``, ``("lost", role, reason)``): every put wakes the
+    lockstep wait, which blocks on the command inbox (``messages.bus.Inbox``), so that a loss ends the wait at once."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.wake: Callable[[], None] = lambda: None
+
+    def put(self, item, block: bool = True, timeout: float | None = None) -> None:
+        super().put(item, block, timeout)
+        self.wake()
+
+
 class _Run:
     def __init__(self, sc: Scenario, opts: RunOptions, run_id: str, out_dir: Path, postmortem: bool = False):
         self.sc, self.opts, self.run_id, self.out = sc, opts, run_id, out_dir
@@ -507,7 +520,10 @@ class _Run:
         self.factor = opts.realtime_factor or sc.run.realtime_factor
         self.params = load_vessel(sc.vessel.model)
         self.h = sc.run.step_s
-        self.inbox: queue.Queue = queue.Queue()
+        self.inbox = _Mail()
+        """Events and losses; commands come on ``commands`` (from ``setup_bus``)."""
+        self.commands: Inbox | None = None
+        """The controller's commands, read on the loop's thread (``messages.bus.Inbox``)."""
         self.events: list[dict] = []
         self.series = _Series()
         self.overheads = array("d")
@@ -612,7 +628,8 @@ class _Run:
         info = RunInfo(step=0, t=0.0, run=self.run_id, pace=self.pace, scenario=scenario_to_dict(self.sc),
                        scenario_path=str(self.sc.source))
         self.bus.serve(self.bus.keys.scenario, lambda: info)
-        self.bus.subscribe(self.bus.keys.command, ThrusterCommand, lambda m: self.inbox.put(("command", m)))
+        self.commands = self.bus.inbox(self.bus.keys.command, ThrusterCommand)
+        self.inbox.wake = self.commands.wake
         self.bus.subscribe(self.bus.keys.event, Event, self._on_event)
         self.bus.subscribe(self.bus.keys.plan, Plan, self._on_plan)
         if isinstance(self.plant, RemotePlant):
@@ -840,11 +857,26 @@ class _Run:
                 self.bus.publish(self.bus.keys.state, st)
                 resend = now + RESEND_S
                 continue
-            try:
-                item = self.inbox.get(timeout=resend - now)
+            cmd = self._take_mail(awaited=st.step)
+            if cmd is not None:
+                return cmd
+            try:  # on this thread, straight from Zenoh; a loss or an event in the mail wakes it
+                cmd = self.commands.get(timeout=resend - now)
             except queue.Empty:
                 continue
-            cmd = self._handle(item, awaited=st.step)
+            cmd = self._accept(cmd, st.step)
+            if cmd is not None:
+                return cmd
+
+    def _take_mail(self, awaited: int | None = None) -> ThrusterCommand | None:
+        """Handle what is in the mail now (events recorded, losses raised); a command there (put by a test or a
+        tool, not by the bus) is returned as ``_handle`` returns it."""
+        while True:
+            try:
+                item = self.inbox.get_nowait()
+            except queue.Empty:
+                return None
+            cmd = self._handle(item, awaited)
             if cmd is not None:
                 return cmd
 
@@ -912,14 +944,21 @@ class _Run:
         return None
 
     def drain(self) -> ThrusterCommand | None:
-        """Realtime: the newest command in the inbox (events recorded, losses raised, bad commands ignored)."""
+        """Realtime: the newest command received (events recorded, losses raised, bad commands ignored)."""
         latest = None
         while True:
             try:
                 item = self.inbox.get_nowait()
             except queue.Empty:
-                return latest
+                break
             cmd = self._handle(item, awaited=self.k)
+            if cmd is not None and (latest is None or cmd.step >= latest.step):
+                latest = cmd
+        while True:
+            try:
+                cmd = self._accept(self.commands.get_nowait(), self.k)
+            except queue.Empty:
+                return latest
             if cmd is not None and (latest is None or cmd.step >= latest.step):
                 latest = cmd
 
@@ -1010,12 +1049,19 @@ class _Run:
             pass
 
     def drain_events_only(self) -> None:
+        """Lockstep between control instants: the mail, and any command (none is awaited: a repeat is dropped, any
+        other ignored)."""
         while True:
             try:
                 item = self.inbox.get_nowait()
             except queue.Empty:
-                return
+                break
             self._handle(item)
+        while True:
+            try:
+                self._accept(self.commands.get_nowait(), None)
+            except queue.Empty:
+                return
 
     # -- summary ----------------------------------------------------------------------------------
     def obstacle_block(self) -> dict:

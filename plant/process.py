@@ -36,7 +36,7 @@ _log = logging.getLogger("berth.plant")
 def run_participant(p: Participant, fmu: str | None = None) -> int:
     sc = p.scenario
     path = plant_path(sc, fmu)
-    requests = p.bus.subscribe_queue(p.bus.keys.plant_step, PlantStep)
+    requests = p.bus.inbox(p.bus.keys.plant_step, PlantStep)  # the per-step path: read here, no callback thread
     # private to this process; named by its pid, so that the orchestrator removes it if it has to kill it
     unzip = Path(tempfile.mkdtemp(prefix=f"berth-plant-{os.getpid()}-"))
     faulthandler.enable()  # a crash in the FMU's native code leaves its Python stack in plant.log

@@ -10,7 +10,6 @@ gets the same message again), so the run stays deterministic; a real sensor gate
 from __future__ import annotations
 
 import logging
-import queue
 
 import numpy as np
 import rerun as rr
@@ -76,7 +75,7 @@ def here_circle(eta, r: float, n: int = 48) -> np.ndarray:
 
 def run_participant(p: Participant) -> int:
     loop = SensorLoop(p.scenario, p.recorder)
-    states: queue.Queue = p.bus.subscribe_queue(p.bus.keys.state, VesselState)
+    states = p.bus.inbox(p.bus.keys.state, VesselState)  # every step's state: read here, no callback thread
     p.ready()
     _log.info("sensor ready: range %.0f m, every %d steps", loop.range, loop.every)
     for st in p.incoming(states):
