@@ -234,8 +234,6 @@ class ControllerLoop:
             self.last = cmd
             self.cols[ENTITY.commands].add(st.t, [values[n] for n in self.command_names])
             self.cols[ENTITY.tau_achieved].add(st.t, tau)
-            if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
-                self.flush(st.t)
             return cmd
         out = self.dp.step(np.asarray(st.eta), np.asarray(st.nu), self.reference.at(st.t))
         values = self._wire({k: float(v) for k, v in out.commands.items()}, st.eta[2])
@@ -246,9 +244,14 @@ class ControllerLoop:
         self.cols[ENTITY.tau_achieved].add(st.t, out.tau_achieved)
         self.cols[ENTITY.commands].add(st.t, [cmd.values[n] for n in self.command_names])
         self.cols[ENTITY.tracking_error].add(st.t, out.eta_error)
-        if st.t - self._flushed_t >= self.p.recorder.flush_every_s:
-            self.flush(st.t)
         return cmd
+
+    def maybe_flush(self, t: float) -> None:
+        """Send the buffered columns and a recording segment once ``flush_every_s`` of sim time has passed. The
+        process calls it after publishing the instant's command, so the ~10 ms a flush takes (measured, station
+        keeping: 10 ms every 100 steps) overlap the orchestrator's step instead of delaying the command."""
+        if t - self._flushed_t >= self.p.recorder.flush_every_s:
+            self.flush(t)
 
     def _sync_actuators(self, st: VesselState) -> None:
         """Start the allocator from the plant's actual azimuth angles (reported as extra outputs)."""
@@ -325,6 +328,7 @@ def run_participant(p: Participant) -> int:
         cmd = loop.on_state(st)
         if cmd is not None:
             p.bus.publish(p.bus.keys.command, cmd)
+            loop.maybe_flush(st.t)
     _log.info("controller stopping: %s", p.end_reason)
     loop.flush()
     return 0 if p.ended.is_set() else 3

@@ -729,7 +729,17 @@ class _Run:
 
     def record_state(self, st: VesselState, nu) -> None:
         self.series.add(st.t, st.eta, nu)
-        if st.t - self.series.t[self.series.sent] >= self.recorder.flush_every_s:
+        self.maybe_flush()
+
+    def record_sample(self, st: VesselState, nu) -> None:
+        """``record_state`` without the flush: the loop flushes after publishing the state (``maybe_flush``)."""
+        self.series.add(st.t, st.eta, nu)
+
+    def maybe_flush(self) -> None:
+        """``flush_series`` once ``flush_every_s`` of sim time has gathered. The loop calls it right after publishing
+        a state, so that its ~10 ms (every 100 steps, measured on station keeping) overlap the controller's answer
+        instead of delaying the state."""
+        if self.series.t[-1] - self.series.t[self.series.sent] >= self.recorder.flush_every_s:
             self.flush_series()
 
     def flush_series(self) -> None:
@@ -990,7 +1000,7 @@ class _Run:
             if self.guard is not None:
                 self.guard.leave()
             t_fmu = time.perf_counter() - t_step0
-            self.record_state(st, nu_true)
+            self.record_sample(st, nu_true)
             hit = contact.check(st.t, st.eta) if contact is not None else None
             if hit is not None:
                 self.exit_reason = "collision"
@@ -1015,6 +1025,7 @@ class _Run:
                 if delay > 0:
                     time.sleep(delay)
             self.bus.publish(self.bus.keys.state, st)
+            self.maybe_flush()
             if self.pace == "lockstep":
                 if self.k % spc == 0:
                     u = self.command_vector(self.wait_command(st))
