@@ -469,8 +469,8 @@ class Inbox(Generic[T]):
                 pass
 
     def undeclare(self) -> None:
-        self._closed = True
         self.wake()
+        self._closed = True
         try:
             self._sub.undeclare()
         except Exception:

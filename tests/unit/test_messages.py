@@ -118,3 +118,117 @@ def test_keys_are_namespaced_by_run():
     for bad in ("a/b", "", "x*", "a b", "x" * 65):
         with pytest.raises(ValueError, match="run id"):
             validate_run_id(bad)
+
+
+# -- Bus.inbox: the per-step receive path ---------------------------------------------------------------------
+
+@pytest.fixture()
+def run_buses():
+    """An orchestrator session (router, with the run's login and access control) and a controller client of it,
+    as ``berth run`` opens them."""
+    from messages.auth import RunSecret
+    from messages.bus import Bus, ZenohOptions, free_tcp_endpoint
+
+    secret, endpoint = RunSecret.generate(), free_tcp_endpoint()
+    orch = Bus.open(ZenohOptions(listen=(endpoint,)), "inbox-test", role="orchestrator", secret=secret)
+    ctrl = Bus.open(ZenohOptions(connect=(endpoint,)), "inbox-test", role="controller", secret=secret)
+    try:
+        yield orch, ctrl
+    finally:
+        ctrl.close()
+        orch.close()
+
+
+def _get_within(box, seconds: float = 10.0):
+    """The next message of ``box``, looping over wake-ups (as every caller does) for at most ``seconds``."""
+    import queue
+    import time
+
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        try:
+            return box.get(timeout=0.5)
+        except queue.Empty:
+            continue
+    raise AssertionError(f"nothing arrived on {box.key} within {seconds} s")
+
+
+def test_inbox_takes_signed_valid_messages_only_and_logs_the_rest(run_buses, caplog):
+    import queue
+
+    from messages.codec import encode as enc
+
+    orch, ctrl = run_buses
+    box = orch.inbox(orch.keys.command, ThrusterCommand)
+    cmd = MESSAGES[1]
+    import time
+    time.sleep(0.3)  # the subscription reaches the client
+    with caplog.at_level(logging.WARNING):
+        ctrl.session.put(ctrl.keys.command, enc(cmd))  # unsigned
+        ctrl.session.put(ctrl.keys.command, enc(cmd), attachment=b"\x01\x0acontroller" + b"\x00" * 16)  # bad MAC
+        ctrl.put_bytes(ctrl.keys.command, b'{"schema": 1, "type": "command", "step": "seven"}')  # signed, malformed
+        ctrl.publish(ctrl.keys.command, cmd)
+        assert _get_within(box) == cmd
+    with pytest.raises(queue.Empty):
+        box.get_nowait()
+    assert "no Berth signature" in caplog.text
+    assert "bad signature (claims to be 'controller')" in caplog.text
+    assert "field 'step' must be an integer" in caplog.text
+
+
+def test_inbox_keeps_order_and_reads_like_a_queue(run_buses):
+    import queue
+
+    orch, ctrl = run_buses
+    box = ctrl.inbox(ctrl.keys.state, VesselState)
+    import time
+    time.sleep(0.3)
+    sent = [VesselState(step=k, t=0.1 * k, eta=(float(k), 0.0, 0.0), nu=(0.0, 0.0, 0.0)) for k in range(50)]
+    for st in sent:
+        orch.publish(orch.keys.state, st)
+    got = [_get_within(box) for _ in sent]
+    assert got == sent
+    with pytest.raises(queue.Empty):
+        box.get(block=False)
+
+
+def _empty_within(get, seconds: float) -> float:
+    """Call ``get`` on a thread; assert it raised ``queue.Empty`` within ``seconds`` (a wait that is never ended
+    fails here instead of hanging the suite); the seconds it took."""
+    import queue
+    import threading
+    import time
+
+    out: dict = {}
+
+    def call() -> None:
+        t0 = time.monotonic()
+        try:
+            get()
+            out["result"] = "returned a message"
+        except queue.Empty:
+            out["result"] = "empty"
+        out["s"] = time.monotonic() - t0
+
+    th = threading.Thread(target=call, daemon=True)
+    th.start()
+    th.join(seconds)
+    assert out.get("result") == "empty", f"the wait did not end with queue.Empty within {seconds} s: {out}"
+    return out["s"]
+
+
+@pytest.mark.serial
+def test_inbox_timeouts_wake_ups_and_close_end_a_wait(run_buses):
+    import threading
+
+    from messages.bus import WAKE_TICK_S
+
+    orch, _ = run_buses
+    box = orch.inbox(orch.keys.command, ThrusterCommand)
+    waited = _empty_within(lambda: box.get(timeout=0.3), 5.0)  # recv has no timeout: the waker ends it
+    assert 0.3 <= waited < 0.3 + WAKE_TICK_S + 1.0, waited
+    threading.Timer(0.2, box.wake).start()  # e.g. a loss in the orchestrator's mail
+    _empty_within(lambda: box.get(timeout=60), 5.0)
+    threading.Timer(0.2, box.undeclare).start()  # the bus closing under a reader that waits for ever
+    _empty_within(box.get, 5.0)
+    _empty_within(lambda: box.get(timeout=0.1), 5.0)  # and after
