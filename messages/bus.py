@@ -413,7 +413,8 @@ class Inbox(Generic[T]):
     zenoh-python's callback thread and a ``queue.Queue`` first (two hand-offs per message instead of one). Every
     sample is checked as ``Bus.subscribe`` checks it (signature, sender's role, schema), on the reading thread.
 
-    It reads like a ``queue.Queue``: ``get(timeout=)`` and ``get_nowait()`` raise ``queue.Empty``, so
+    One thread reads an inbox (zenoh-python's subscriber takes one ``recv`` at a time); any thread may ``wake`` or
+    ``undeclare`` it. It reads like a ``queue.Queue``: ``get(timeout=)`` and ``get_nowait()`` raise ``queue.Empty``, so
     ``Participant.incoming`` and the orchestrator's waits take either. ``recv`` has no timeout in zenoh-python 1.x:
     a blocked ``get`` whose timeout has passed is woken by the module's waker thread (every ``WAKE_TICK_S``), which
     puts an empty sample on the key for this session only (``Locality.SESSION_LOCAL``; no other session sees it),
@@ -427,6 +428,10 @@ class Inbox(Generic[T]):
         self._deadline: float | None = None
         """Monotonic time at which a ``get`` blocked in ``recv`` wants to be woken; None when none is blocked."""
         self._closed = False
+        self._undeclared = False
+        self._lock = threading.Lock()
+        """Orders ``undeclare`` against a reader going into or out of ``recv`` (zenoh-python's subscriber cannot be
+        undeclared while a thread is blocked in its ``recv``: "Already borrowed"; the reader undeclares it then)."""
 
     def get(self, block: bool = True, timeout: float | None = None) -> T:
         """The next valid message; ``queue.Empty`` once ``timeout`` seconds have passed without one (or at once
@@ -436,20 +441,25 @@ class Inbox(Generic[T]):
         sub = self._sub
         while True:
             if self._closed:
+                self._undeclare_subscriber()
                 raise queue.Empty
             sample = sub.try_recv()
             if sample is None:
                 if not block or (deadline is not None and time.monotonic() >= deadline):
                     raise queue.Empty
-                self._deadline = deadline if deadline is not None else math.inf
+                with self._lock:
+                    if self._closed:
+                        continue
+                    self._deadline = deadline if deadline is not None else math.inf
                 _waker.watch(self)
                 try:
                     sample = sub.recv()
-                except zenoh.ZError:  # undeclared while waiting (the bus closed)
+                except zenoh.ZError:  # the subscriber or the session went away while waiting
                     self._closed = True
                     raise queue.Empty from None
                 finally:
-                    self._deadline = None
+                    with self._lock:
+                        self._deadline = None
             if not sample.payload.to_bytes() and sample.attachment is None:
                 raise queue.Empty  # a wake-up: the caller looks at its clock and its other sources
             msg = self.bus.receive(sample, self.cls)
@@ -463,17 +473,32 @@ class Inbox(Generic[T]):
         """Wake a ``get`` blocked on this inbox, so that it looks at its timeout (and its caller at its other
         sources) now."""
         if self._deadline is not None and not self._closed:
-            try:
-                self.bus.session.put(self.key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
-            except Exception:  # the session is closing
-                pass
+            self._post_wake()
+
+    def _post_wake(self) -> None:
+        try:
+            self.bus.session.put(self.key, b"", allowed_destination=zenoh.Locality.SESSION_LOCAL)
+        except Exception:  # the session is closing
+            pass
 
     def undeclare(self) -> None:
-        self.wake()
-        self._closed = True
+        """Close the inbox: a blocked ``get`` is woken and raises ``queue.Empty`` (it undeclares the subscriber on
+        its way out), as does every later one."""
+        with self._lock:
+            self._closed = True
+            reading = self._deadline is not None
+        if reading:
+            self._post_wake()
+        else:
+            self._undeclare_subscriber()
+
+    def _undeclare_subscriber(self) -> None:
+        if self._undeclared:
+            return
+        self._undeclared = True
         try:
             self._sub.undeclare()
-        except Exception:
+        except Exception:  # the session closed first
             pass
 
 
