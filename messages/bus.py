@@ -461,6 +461,8 @@ class Inbox(Generic[T]):
                     with self._lock:
                         self._deadline = None
             if not sample.payload.to_bytes() and sample.attachment is None:
+                if not block:
+                    continue  # a stale wake-up: what follows it is what a non-blocking caller wants
                 raise queue.Empty  # a wake-up: the caller looks at its clock and its other sources
             msg = self.bus.receive(sample, self.cls)
             if msg is not None:
