@@ -12,8 +12,11 @@ does not check out (``messages.auth``).
 
 The lockstep's per-step messages (state, command) are read with an ``Inbox``: a Zenoh ring channel read on the
 thread that waits for them, instead of a callback on Zenoh's Python thread handing each message to a
-``queue.Queue``. That takes one thread hand-off off each hop of the step's round trip (measured with
-``benchmarks.bench_lockstep``: see the module docstring there).
+``queue.Queue``. That takes one thread hand-off off each hop of the step's round trip: measured with
+``benchmarks.bench_lockstep`` (5 interleaved repeats of 1,000 state -> command round trips, orchestrator router with
+the run's login and ACL, controller client in its own process, load 6-7 on 2 cores), 461 against 561 us median and
+the orchestrator's CPU 276 against 336 us per round trip. The publishers' settings (express, congestion control
+BLOCK or DROP) made no difference measurable there, nor did a Unix socket instead of TCP on loopback.
 """
 from __future__ import annotations
 
