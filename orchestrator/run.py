@@ -32,7 +32,7 @@ import threading
 import time
 import uuid
 from array import array
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -43,7 +43,7 @@ from shapely.geometry import Polygon
 
 from fmus.params import load_vessel
 from messages.auth import RunSecret, SecretError
-from messages.bus import Bus, ZenohOptions, free_tcp_endpoint, zenoh_args
+from messages.bus import Bus, Inbox, ZenohOptions, free_tcp_endpoint, zenoh_args
 from messages.codec import MAX_SEGMENT_BYTES
 from messages.errors import ScenarioError
 from messages.keys import validate_run_id
@@ -506,6 +506,19 @@ def _setup_logging(out_dir: Path) -> logging.Handler:
     return fh
 
 
+class _Mail(queue.Queue):
+    """The run's inbox of events and losses (``("event", ev)``, ``("lost", role, reason)``): every put wakes the
+    lockstep wait, which blocks on the command inbox (``messages.bus.Inbox``), so that a loss ends the wait at once."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.wake: Callable[[], None] = lambda: None
+
+    def put(self, item, block: bool = True, timeout: float | None = None) -> None:
+        super().put(item, block, timeout)
+        self.wake()
+
+
 class _Run:
     def __init__(self, sc: Scenario, opts: RunOptions, run_id: str, out_dir: Path, postmortem: bool = False):
         self.sc, self.opts, self.run_id, self.out = sc, opts, run_id, out_dir
@@ -513,7 +526,10 @@ class _Run:
         self.factor = opts.realtime_factor or sc.run.realtime_factor
         self.params = load_vessel(sc.vessel.model)
         self.h = sc.run.step_s
-        self.inbox: queue.Queue = queue.Queue()
+        self.inbox = _Mail()
+        """Events and losses; commands come on ``commands`` (from ``setup_bus``)."""
+        self.commands: Inbox | None = None
+        """The controller's commands, read on the loop's thread (``messages.bus.Inbox``)."""
         self.events: list[dict] = []
         self.series = _Series()
         self.overheads = array("d")
@@ -627,7 +643,8 @@ class _Run:
         info = RunInfo(step=0, t=0.0, run=self.run_id, pace=self.pace, scenario=scenario_to_dict(self.sc),
                        scenario_path=str(self.sc.source))
         self.bus.serve(self.bus.keys.scenario, lambda: info)
-        self.bus.subscribe(self.bus.keys.command, ThrusterCommand, lambda m: self.inbox.put(("command", m)))
+        self.commands = self.bus.inbox(self.bus.keys.command, ThrusterCommand)
+        self.inbox.wake = self.commands.wake
         self.bus.subscribe(self.bus.keys.event, Event, self._on_event)
         self.bus.subscribe(self.bus.keys.plan, Plan, self._on_plan)
         if isinstance(self.plant, RemotePlant):
@@ -735,7 +752,18 @@ class _Run:
 
     def record_state(self, st: VesselState, nu) -> None:
         self.series.add(st.t, st.eta, nu)
-        if st.t - self.series.t[self.series.sent] >= self.recorder.flush_every_s or self.recorder.wall_due():
+        self.maybe_flush()
+
+    def record_sample(self, st: VesselState, nu) -> None:
+        """``record_state`` without the flush: the loop flushes after publishing the state (``maybe_flush``)."""
+        self.series.add(st.t, st.eta, nu)
+
+    def maybe_flush(self) -> None:
+        """``flush_series`` once ``flush_every_s`` of sim time has gathered, or a wall second with a live view
+        (``Recorder.wall_due``). The loop calls it right after publishing a state, so that its ~10 ms (every 100
+        steps, measured on station keeping) overlap the controller's answer instead of delaying the state."""
+        if self.series.t[-1] - self.series.t[self.series.sent] >= self.recorder.flush_every_s \
+                or self.recorder.wall_due():
             self.flush_series()
 
     def flush_series(self) -> None:
@@ -876,11 +904,26 @@ class _Run:
                 self.bus.publish(self.bus.keys.state, st)
                 resend = now + RESEND_S
                 continue
-            try:
-                item = self.inbox.get(timeout=resend - now)
+            cmd = self._take_mail(awaited=st.step)
+            if cmd is not None:
+                return cmd
+            try:  # on this thread, straight from Zenoh; a loss or an event in the mail wakes it
+                cmd = self.commands.get(timeout=resend - now)
             except queue.Empty:
                 continue
-            cmd = self._handle(item, awaited=st.step)
+            cmd = self._accept(cmd, st.step)
+            if cmd is not None:
+                return cmd
+
+    def _take_mail(self, awaited: int | None = None) -> ThrusterCommand | None:
+        """Handle what is in the mail now (events recorded, losses raised); a command there (put by a test or a
+        tool, not by the bus) is returned as ``_handle`` returns it."""
+        while True:
+            try:
+                item = self.inbox.get_nowait()
+            except queue.Empty:
+                return None
+            cmd = self._handle(item, awaited)
             if cmd is not None:
                 return cmd
 
@@ -948,14 +991,21 @@ class _Run:
         return None
 
     def drain(self) -> ThrusterCommand | None:
-        """Realtime: the newest command in the inbox (events recorded, losses raised, bad commands ignored)."""
+        """Realtime: the newest command received (events recorded, losses raised, bad commands ignored)."""
         latest = None
         while True:
             try:
                 item = self.inbox.get_nowait()
             except queue.Empty:
-                return latest
+                break
             cmd = self._handle(item, awaited=self.k)
+            if cmd is not None and (latest is None or cmd.step >= latest.step):
+                latest = cmd
+        while True:
+            try:
+                cmd = self._accept(self.commands.get_nowait(), self.k)
+            except queue.Empty:
+                return latest
             if cmd is not None and (latest is None or cmd.step >= latest.step):
                 latest = cmd
 
@@ -987,7 +1037,7 @@ class _Run:
             if self.guard is not None:
                 self.guard.leave()
             t_fmu = time.perf_counter() - t_step0
-            self.record_state(st, nu_true)
+            self.record_sample(st, nu_true)
             hit = contact.check(st.t, st.eta) if contact is not None else None
             if hit is not None:
                 self.exit_reason = "collision"
@@ -1012,6 +1062,7 @@ class _Run:
                 if delay > 0:
                     time.sleep(delay)
             self.bus.publish(self.bus.keys.state, st)
+            self.maybe_flush()
             if self.pace == "lockstep":
                 if self.k % spc == 0:
                     u = self.command_vector(self.wait_command(st))
@@ -1051,12 +1102,19 @@ class _Run:
         return self.sc.max_steps if self.opts.max_time_s is None else int(self.opts.max_time_s / self.h + 1e-9)
 
     def drain_events_only(self) -> None:
+        """Lockstep between control instants: the mail, and any command (none is awaited: a repeat is dropped, any
+        other ignored)."""
         while True:
             try:
                 item = self.inbox.get_nowait()
             except queue.Empty:
-                return
+                break
             self._handle(item)
+        while True:
+            try:
+                self._accept(self.commands.get_nowait(), None)
+            except queue.Empty:
+                return
 
     # -- summary ----------------------------------------------------------------------------------
     def obstacle_block(self) -> dict:
