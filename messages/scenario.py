@@ -217,6 +217,9 @@ class PlannerConfig:
     """Legendre collocation degree."""
     solver: str = "ipopt"
     """ipopt | fatrop"""
+    warm_start: str = "primal"
+    """What a replan takes from the previous plan: primal (its shifted states and controls) | primal_dual (also
+    its shifted multipliers, the solver in warm-start mode: about half the iterations; see OCPSettings)."""
     latency_steps: int = 0
     """In lockstep: a plan made from step k takes effect at step k + latency_steps."""
     dynamic_obstacles: str = "wait"
@@ -593,6 +596,7 @@ def _validate(sc: Scenario) -> Scenario:
             raise ScenarioError(f"{src}: vessel.ports.{role}.factor must not be 0 (SI = factor * value + offset)")
     _choice(src, "planner.method", sc.planner.method, METHODS)
     _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
+    _choice(src, "planner.warm_start", sc.planner.warm_start, ("primal", "primal_dual"))
     _choice(src, "control.mode", sc.control.mode, CONTROL_MODES)
     _choice(src, "run.pace", sc.run.pace, PACES)
     _choice(src, "run.plant", sc.run.plant, PLANT_PLACES)

@@ -40,6 +40,7 @@ the model's ``x_scale``/``u_scale`` inside the NLP; every public array is in phy
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -83,6 +84,7 @@ __all__ = [
 ]
 
 SOLVERS = ("ipopt", "fatrop")
+WARM_STARTS = ("primal", "primal_dual")
 SCHEMES = ("legendre", "radau")
 
 
@@ -620,6 +622,14 @@ class OCPSettings:
     """Convergence tolerance (IPOPT ``tol``, fatrop ``tol``)."""
     mu_strategy: str = "adaptive"
     """IPOPT barrier strategy: 'adaptive' or 'monotone'."""
+    warm_start: str = "primal"
+    """What a replan takes from the previous plan: 'primal' (the shifted states and controls; the solver starts
+    its multipliers and barrier afresh) or 'primal_dual' (also the shifted multipliers of every bound and row,
+    and the solver in warm-start mode: IPOPT ``warm_start_init_point`` with ``mu_init`` 1e-4 and bound pushes
+    1e-6, fatrop ``mu_init`` 1e-4). Measured on the milliAmpere direct replans (issue 15): IPOPT 16 -> 9
+    iterations, fatrop 15 -> 12, the same optima to 1e-7; a cold solve (no previous plan) is unchanged."""
+    warm_mu_init: float = 1e-4
+    """The barrier parameter a 'primal_dual' warm start begins with (IPOPT and fatrop ``mu_init``)."""
     solver_options: Mapping[str, Any] = field(default_factory=dict)
     """Extra options for nlpsol, e.g. {'ipopt.print_level': 5}; they override the defaults."""
 
@@ -637,6 +647,10 @@ class OCPSettings:
             raise PlannerConfigError(f"OCPSettings.scheme must be one of {SCHEMES}, got {self.scheme!r}")
         if self.solver not in SOLVERS:
             raise PlannerConfigError(f"OCPSettings.solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.warm_start not in WARM_STARTS:
+            raise PlannerConfigError(f"OCPSettings.warm_start must be one of {WARM_STARTS}, got {self.warm_start!r}")
+        if not (self.warm_mu_init > 0 and math.isfinite(self.warm_mu_init)):
+            raise PlannerConfigError(f"OCPSettings.warm_mu_init must be a positive number, got {self.warm_mu_init}")
         if self.mu_strategy not in ("adaptive", "monotone"):
             raise PlannerConfigError(f"OCPSettings.mu_strategy must be 'adaptive' or 'monotone', "
                                      f"got {self.mu_strategy!r}")
@@ -657,6 +671,10 @@ class InitialGuess:
     x: np.ndarray
     u: np.ndarray
     xc: np.ndarray | None = None
+    source: "OCPResult | None" = field(default=None, repr=False)
+    """The plan this guess was shifted from (``shift``), whose multipliers a 'primal_dual' warm start shifts too."""
+    shift_s: float = 0.0
+    """How far (s) ``source`` was shifted."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -700,6 +718,12 @@ class OCPResult:
     """Collocation points in [0, 1], with 0 first, shape (d+1,)."""
     w: np.ndarray | None = field(default=None, repr=False)
     """Raw NLP primal vector (scaled), for an exact warm start of the same DockingOCP."""
+    lam_x: np.ndarray | None = field(default=None, repr=False)
+    """The solver's multipliers of the variable bounds (scaled NLP), for a 'primal_dual' warm start."""
+    lam_g: np.ndarray | None = field(default=None, repr=False)
+    """The solver's multipliers of the constraint rows, for a 'primal_dual' warm start."""
+    warm: str = "cold"
+    """How the solve was started: 'cold' (a guess), 'primal' or 'primal_dual' (from a previous plan)."""
 
     @property
     def eta(self) -> np.ndarray:
@@ -911,7 +935,7 @@ def shift(result: OCPResult, dt: float) -> InitialGuess:
     if result.tau_root is not None:
         tc = times[:-1, None] + h * result.tau_root[None, 1:]
         xc = states(tc.ravel()).reshape(n, len(result.tau_root) - 1, -1)
-    return InitialGuess(t=times, x=x, u=u, xc=xc)
+    return InitialGuess(t=times, x=x, u=u, xc=xc, source=result, shift_s=float(dt))
 
 
 def hold_plan(x0, horizon: float, N: int, model: PlanningModel | None = None, *, t0: float = 0.0,
@@ -1028,18 +1052,24 @@ class DockingOCP:
             offset += sym.shape[0]
             return idx
 
+        rows = [0]  # the next row's index
+
         def add_con(expr, lb, ub):
             n = expr.shape[0]
             if n == 0:
-                return
+                return np.zeros(0, dtype=int)
+            idx = np.arange(rows[0], rows[0] + n)
+            rows[0] += n
             g.append(expr)
             lbg.append(np.broadcast_to(np.asarray(lb, float), (n,)))
             ubg.append(np.broadcast_to(np.asarray(ub, float), (n,)))
             eq.extend(bool(a == b) for a, b in zip(lbg[-1], ubg[-1]))
+            return idx
 
         x_lb_s, x_ub_s = m.x_lb / m.x_scale, m.x_ub / m.x_scale
         u_lb_s, u_ub_s = m.u_lb / m.u_scale, m.u_ub / m.u_scale
         ix, iu, ixc, islack = [], [], [], []
+        row_dyn, row_sp = [], [[] for _ in range(N + 1)]  # rows per stage, for shifting multipliers
         Xk = ca.SX.sym("x_0", nx)
         ix.append(add_var(Xk, x_lb_s, x_ub_s))
         for k in range(N):
@@ -1055,22 +1085,23 @@ class DockingOCP:
             nodes = [Xk, *Xc]
             # Continuity (2.4.4d) first: fatrop needs x_{k+1} - F(x_k, u_k) with unit coefficient.
             x_end = sum(D[r] * nodes[r] for r in range(d + 1))
-            add_con(Xn - x_end, 0.0, 0.0)
+            dyn = [add_con(Xn - x_end, 0.0, 0.0)]
             u_phys = Uk * us
             for j in range(1, d + 1):
                 xj = nodes[j] * xs
                 xp = sum(C[r, j] * nodes[r] for r in range(d + 1))
-                add_con(xp - self.h * m.ode(xj, u_phys) / xs, 0.0, 0.0)  # collocation equations (2.4.2)
+                dyn.append(add_con(xp - self.h * m.ode(xj, u_phys) / xs, 0.0, 0.0))  # collocation equations (2.4.2)
                 J += B[j] * self.h * self.objective.stage_cost(m, xj, u_phys, goal, wts)
             gu, gu_lb, gu_ub = m.control_constraints(u_phys)
-            add_con(gu, gu_lb, gu_ub)
+            dyn.append(add_con(gu, gu_lb, gu_ub))
+            row_dyn.append(np.concatenate(dyn))
             if Sk is not None:
                 pts = ([(Xk * xs, float(k))] if k > 0 else []) + \
                     ([(nd * xs, k + float(self.tau_root[j + 1])) for j, nd in enumerate(Xc)]
                      if st.spatial_at_collocation else [])
                 for xpt, node in pts:
                     for row in spatial_rows(xpt, [Sk[i] for i in range(ns)], node):
-                        add_con(row, -np.inf, 0.0)
+                        row_sp[k].append(add_con(row, -np.inf, 0.0))
                 J += self.h * k_s * ca.sum1(Sk)
             Xk = Xn
             ix.append(add_var(Xn, x_lb_s, x_ub_s))
@@ -1079,7 +1110,7 @@ class DockingOCP:
         SN = ca.SX.sym(f"s_{N}", ns)
         islack.append(add_var(SN, np.zeros(ns), np.full(ns, np.inf)))
         for row in spatial_rows(Xk * xs, [SN[i] for i in range(ns)], float(N)):
-            add_con(row, -np.inf, 0.0)
+            row_sp[N].append(add_con(row, -np.inf, 0.0))
         J += self.h * k_s * ca.sum1(SN)
 
         self._ix, self._iu = np.stack(ix), np.stack(iu)
@@ -1089,11 +1120,16 @@ class DockingOCP:
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.n_variables, self.n_constraints = offset, len(self._lbg)
         self.n_parameters = p.shape[0]
+        self._row_dyn = np.stack(row_dyn)  # (N, rows): continuity, collocation, control rows of interval k
+        self._row_sp = [np.concatenate(r) if r else np.zeros(0, dtype=int) for r in row_sp]  # spatial rows of stage k
 
         nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
         self._solver, self.linear_solver = self._make_solver(nlp, eq)
+        self._warm_solver = self._make_solver(nlp, eq, warm=True)[0] if st.warm_start == "primal_dual" else None
+        self._last_solver = self._solver
+        """The solver instance of the last ``solve`` (its ``stats()``)."""
 
-    def _make_solver(self, nlp, eq):
+    def _make_solver(self, nlp, eq, warm: bool = False):
         st = self.settings
         if st.solver == "ipopt":
             opts = {
@@ -1108,6 +1144,11 @@ class DockingOCP:
                 "ipopt.tol": float(st.tol),
                 "ipopt.mu_strategy": st.mu_strategy,
             }
+            if warm:  # start near the previous optimum: small barrier, iterates and multipliers barely pushed
+                opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": float(st.warm_mu_init),
+                             "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
+                             "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
+                             "ipopt.warm_start_mult_bound_push": 1e-6})
             opts.update(st.solver_options)
             return ca.nlpsol("docking_ocp", "ipopt", nlp, opts), str(opts["ipopt.linear_solver"])
         opts = {
@@ -1117,6 +1158,8 @@ class DockingOCP:
             "equality": eq,
             "fatrop": {"print_level": 0, "max_iter": int(st.max_iter), "tol": float(st.tol)},
         }
+        if warm:
+            opts["fatrop"]["mu_init"] = float(st.warm_mu_init)
         extra = dict(st.solver_options)
         if "fatrop" in extra:
             opts["fatrop"] = {**opts["fatrop"], **extra.pop("fatrop")}
@@ -1160,6 +1203,44 @@ class DockingOCP:
         w0[self._ix[0]] = np.asarray(x0) / m.x_scale
         return w0
 
+    def _owns(self, res) -> bool:
+        """Whether ``res`` is a result of an OCP with this one's layout (so its multipliers fit)."""
+        return (isinstance(res, OCPResult) and res.lam_x is not None and res.lam_g is not None
+                and res.lam_x.shape == (self.n_variables,) and res.lam_g.shape == (self.n_constraints,)
+                and res.x.shape == (self.settings.intervals + 1, self.model.nx))
+
+    def _dual_guess(self, guess) -> tuple[np.ndarray, np.ndarray] | None:
+        """The multipliers for a 'primal_dual' warm start from ``guess``, or None (then the solve starts cold).
+
+        An ``OCPResult`` of this OCP gives its own; a ``shift`` of one by a whole number m of intervals gives
+        its row multipliers shifted by m stages (stage k's continuity, collocation, control and spatial rows take
+        stage k + m's), zero on the m stages new at the end, where the previous plan has nothing to say. The
+        bound multipliers start at zero: measured on the milliAmpere direct replans (issue 15), shifting them
+        too took IPOPT 17-21 iterations, more than no dual warm start at all (14-20), zero took 7-14. A shift
+        by a fraction of an interval gives None: the multipliers belong to the old grid's points.
+        """
+        if self._owns(guess):
+            return guess.lam_x.copy(), guess.lam_g.copy()
+        src = getattr(guess, "source", None)
+        if not isinstance(guess, InitialGuess) or not self._owns(src):
+            return None
+        N = self.settings.intervals
+        steps = guess.shift_s / self.h
+        m = int(round(steps))
+        if abs(steps - m) > 1e-6 or not 0 <= m < N:
+            return None
+        old = src.lam_g
+        lam_g = np.zeros_like(old)
+        keep = N - m  # new stages 0..keep take old stages m..N
+        lam_g[self._row_dyn[:keep]] = old[self._row_dyn[m:]]
+        for k in range(keep + 1):
+            if len(self._row_sp[k]) and len(self._row_sp[k]) == len(self._row_sp[k + m]):
+                lam_g[self._row_sp[k]] = old[self._row_sp[k + m]]
+        staged = np.concatenate([self._row_dyn.ravel(), *self._row_sp])
+        rest = np.setdiff1d(np.arange(len(old)), staged)
+        lam_g[rest] = old[rest]  # rows of no stage (the terminal rest): the same row as before
+        return np.zeros(self.n_variables), lam_g
+
     def solve(self, x0, goal, polygon=None, ellipses=None, warm_start: OCPResult | InitialGuess | None = None,
               *, weights=None, t0: float = 0.0, spatial: Mapping[str, Any] | None = None) -> OCPResult:
         """Plan from state ``x0`` (nx,) at time ``t0`` (s) towards ``goal`` = (x, y, psi) (m, m, rad).
@@ -1194,26 +1275,38 @@ class DockingOCP:
         for i, piece in enumerate(self.spatial):
             soft = st.ellipse_slack if isinstance(piece, (EllipseConstraint, MovingEllipseConstraint)) else st.slack
             ubw[self._islack[:, i]] = st.slack_max if soft else 0.0
+        from_plan = isinstance(warm_start, OCPResult) or getattr(warm_start, "source", None) is not None
+        warm = "primal" if from_plan else "cold"
         if warm_start is None:
             hs = None
             if "polygon" in spatial:
                 hs = polygon_halfspaces(polygon)
             warm_start = self.guess(m, x0, goal, hs, self.times)
         w0 = np.clip(self._guess_vector(warm_start, x0), lbw, ubw)
+        args = {"x0": w0, "p": p, "lbx": lbw, "ubx": ubw, "lbg": self._lbg, "ubg": self._ubg}
+        solver = self._solver
+        duals = self._dual_guess(warm_start) if self._warm_solver is not None else None
+        if duals is not None:
+            solver, warm = self._warm_solver, "primal_dual"
+            args["lam_x0"], args["lam_g0"] = duals
+        self._last_solver = solver
 
         t_start = time.perf_counter()
+        lam_x = lam_g = None
         try:
-            sol = self._solver(x0=w0, p=p, lbx=lbw, ubx=ubw, lbg=self._lbg, ubg=self._ubg)
-            stats = self._solver.stats()
+            sol = solver(**args)
+            stats = solver.stats()
             # IPOPT may end a hair outside the bounds (bound_relax_factor); the plan must honour them.
             wopt = np.clip(np.array(sol["x"]).ravel(), lbw, ubw)
+            lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
             f = float(sol["f"])
             success, status = bool(stats.get("success", False)), self._status(stats)
         except RuntimeError as exc:  # an evaluation error inside the solver: report it like any failure
             stats, wopt, f = {}, w0, math.nan
             success, status = False, f"solver_exception: {exc}"
         elapsed = time.perf_counter() - t_start
-        return self._result(wopt, f, success, status, stats, elapsed, goal, t0)
+        res = self._result(wopt, f, success, status, stats, elapsed, goal, t0)
+        return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
 
     def _status(self, stats: dict) -> str:
         if self.settings.solver == "ipopt":
