@@ -28,7 +28,11 @@ from the same run. Solve times are the solver calls' wall time as the planner re
 against the rest (IPOPT itself: mostly the MUMPS factorisations).
 
     python -m benchmarks.perf [--repeats R] [--only replans,thesis,clipper,obstacles,lockstep] [--json FILE]
-                              [--replans N]
+                              [--replans N] [--variants ipopt,ipopt-pd,fatrop,fatrop-pd]
+
+``--variants``: the solver set-ups run side by side in sections 1, 3 and 4 (``VARIANTS``: the ``[planner]``
+keys each sets; default ``ipopt,ipopt-pd``, the shipped default and the primal-dual warm start). The first
+variant is the reference: the thesis-like formulation is paired with direct under it.
 
 Nothing here asserts a time; the machine's load average is printed with the results.
 """
@@ -55,6 +59,14 @@ import numpy as np
 __all__ = ["Goal", "SECTIONS", "verdict", "place_obstacles", "main"]
 
 SECTIONS = ("replans", "thesis", "clipper", "obstacles", "lockstep")
+VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
+    "ipopt": ("IPOPT", {"solver": "ipopt", "warm_start": "primal"}),
+    "ipopt-pd": ("IPOPT primal-dual", {"solver": "ipopt", "warm_start": "primal_dual"}),
+    "fatrop": ("fatrop", {"solver": "fatrop", "warm_start": "primal"}),
+    "fatrop-pd": ("fatrop primal-dual", {"solver": "fatrop", "warm_start": "primal_dual"}),
+}
+"""Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``)."""
+DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
 
@@ -198,7 +210,7 @@ def _solver_tap() -> Iterator[list[_SolveStats]]:
 
     def solve(self, *args, **kwargs):
         res = original(self, *args, **kwargs)
-        solver = getattr(self, "_solver", None)
+        solver = getattr(self, "_last_solver", getattr(self, "_solver", None))  # the instance that ran
         try:
             ev = _eval_seconds(solver.stats()) if solver is not None else None
         except Exception:  # a solver without statistics: the breakdown says "-"
@@ -241,8 +253,13 @@ def _start_state(sc, model) -> np.ndarray:
     return x
 
 
-def _with_method(sc, method: str):
-    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, method=method))
+def _with_method(sc, method: str, variant: str | None = None):
+    keys = VARIANTS[variant][1] if variant is not None else {}
+    return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, method=method, **keys))
+
+
+def _case_label(method: str, variant: str) -> str:
+    return f"{method}, {VARIANTS[variant][0]}"
 
 
 def place_obstacles(sc, count: int, *, size_m: float = 2.5, off_route_m: float = 12.0, seed: int = 15,
@@ -441,7 +458,8 @@ class _ThesisCase:
 class ReplanBench:
     """Sections 1 (methods direct, A, B) and 2 (the thesis-like formulation on direct's problems)."""
 
-    def __init__(self, methods: Sequence[str], thesis: bool, n: int, scenario: Path | None = None):
+    def __init__(self, methods: Sequence[str], thesis: bool, n: int, scenario: Path | None = None,
+                 variants: Sequence[str] = DEFAULT_VARIANTS):
         from messages.scenario import load_scenario
 
         sc = load_scenario(scenario or SCENARIOS / "milliampere_obstacles_closed_loop.toml")
@@ -450,8 +468,9 @@ class ReplanBench:
         names = list(methods)
         if thesis and "direct" not in names:
             names.insert(0, "direct")
-        self.cases = [_ReplanCase(m, _with_method(sc, m), n) for m in names]
-        self.show = list(methods)
+        self.cases = [_ReplanCase(_case_label(m, v), _with_method(sc, m, v), n) for m in names for v in variants
+                      if m in methods or v == variants[0]]
+        self.show = [_case_label(m, v) for m in methods for v in variants]
         self.thesis = _ThesisCase(self.cases[0]) if thesis else None
 
     def repeat(self, r: int) -> None:
@@ -484,21 +503,18 @@ class ReplanBench:
 
         if self.show:
             figs = [c.figures() for c in self.cases if c.label in self.show]
-            for f in figs:
-                if f["label"] == "A":
-                    f["label"] = "A (= hybrid)"
             rep = Report("replans", f"1. Replans, milliAmpere closed loop ({where})")
             rep.lines = _table(head, [row(f) for f in figs])
             rep.lines += ["warm: every plan after the first (medians over plans and repeats); first: the cold first "
                           "solve of a new method object;",
                           "solve = solver wall time, summed over a plan's solves; cpu: the process CPU time of a warm "
-                          "plan (wall / cpu: how much the machine's load stretched it)"]
+                          "plan (wall / cpu: how much the machine's load stretched it); A = the hybrid here"]
             gaps = [f["replay_gap"] for f in figs if f["replay_gap"] is not None]
             if gaps:
                 rep.lines.append(f"replayed repeats reproduce the first one's plans: largest relative objective "
                                  f"difference {max(gaps):.1e}")
             for f in figs:
-                m = f["label"].split()[0]
+                m = f["label"]
                 rep.goals += [verdict(Goal(f"{m}: warm replan median", 15.0, " ms"), f["warm_median_ms"]),
                               verdict(Goal(f"{m}: warm replan p95", 30.0, " ms"), f["warm_p95_ms"]),
                               verdict(Goal(f"{m}: first solve", 100.0, " ms"), f["first_median_ms"])]
@@ -506,7 +522,7 @@ class ReplanBench:
             out.append(rep)
         if self.thesis is not None:
             d, t = self.cases[0].figures(), self.thesis.figures()
-            d["label"] = "Berth direct"
+            d["label"] = f"Berth {d['label']}"
             rep = Report("thesis", f"2. Berth's direct OCP against a thesis-like formulation, same problems ({where})")
             rep.lines = _table(head, [row(d), row(t)])
             ratio = _ratio(d["warm_median_ms"], t["warm_median_ms"])
@@ -531,19 +547,20 @@ class ClipperBench:
 
     max_segments = 10
 
-    def __init__(self, scenario: Path | None = None):
+    def __init__(self, scenario: Path | None = None, variants: Sequence[str] = DEFAULT_VARIANTS):
         from messages.scenario import load_scenario
         from planner.ocp.models import planning_model
 
         self.sc = load_scenario(scenario or SCENARIOS / "clipper_obstacles_open_loop.toml")
         self.model = planning_model(self.sc.vessel.model)
         self.world = _world(self.sc)
-        self.runs: dict[str, list[dict[str, Any]]] = {"A": [], "B": []}
+        self.variants = list(variants)
+        self.runs: dict[tuple[str, str], list[dict[str, Any]]] = {(m, v): [] for m in ("A", "B") for v in variants}
 
-    def _plan(self, name: str, sink) -> dict[str, Any]:
+    def _plan(self, name: str, variant: str, sink) -> dict[str, Any]:
         from planner.registry import make_method
 
-        sc = _with_method(self.sc, name)
+        sc = _with_method(self.sc, name, variant)
         method = make_method(sc, self.model)
         dock = np.asarray(self.world.dock, dtype=float)
         x, t = _start_state(sc, self.model), 0.0
@@ -569,9 +586,10 @@ class ClipperBench:
                 "end_error_m": err, "end_error_deg": err_deg, "statuses": statuses}
 
     def repeat(self, r: int) -> None:
+        keys = list(self.runs)
         with _solver_tap() as sink:
-            for name in (("A", "B") if r % 2 == 0 else ("B", "A")):
-                self.runs[name].append(self._plan(name, sink))
+            for name, variant in (keys if r % 2 == 0 else keys[::-1]):
+                self.runs[(name, variant)].append(self._plan(name, variant, sink))
 
     def reports(self) -> list[Report]:
         rep = Report("clipper", f"3. Northern Clipper, one full open-loop plan "
@@ -580,21 +598,22 @@ class ClipperBench:
         head = ["method", "total solve s", "min", "max", "cpu s", "segments", "solves", "iterations", "ms/iter",
                 "eval %", "end off dock m", "deg", "NLP vars/rows"]
         rows, data = [], {}
-        for name, runs in self.runs.items():
+        for (name, variant), runs in self.runs.items():
             if not runs:
                 continue
+            label = _case_label(name, variant)
             tot = [r["solve_s"] for r in runs]
             last = runs[-1]
             ev = [r["eval_s"] for r in runs if r["eval_s"] is not None]
             share = 100 * sum(ev) / sum(tot) if len(ev) == len(runs) and sum(tot) else None
             it = last["iterations"]
-            rows.append([f"{name}: {'segments chained to the dock' if name == 'A' else 'first plan'}",
+            rows.append([f"{label}: {'segments chained to the dock' if name == 'A' else 'first plan'}",
                          _median(tot), min(tot), max(tot), _median([r["cpu_s"] for r in runs]), last["segments"],
                          last["solves"], it,
                          1e3 * last["solve_s"] / it if it else None, share, last["end_error_m"], last["end_error_deg"],
                          last["nlp_size"]])
-            data[name] = {"total_solve_s": tot, "median_s": _median(tot), "eval_share": share, **last}
-            rep.goals.append(verdict(Goal(f"{name}: full plan, all solves", 0.5, " s"), _median(tot)))
+            data[label] = {"total_solve_s": tot, "median_s": _median(tot), "eval_share": share, **last}
+            rep.goals.append(verdict(Goal(f"{label}: full plan, all solves", 0.5, " s"), _median(tot)))
         rep.lines = _table(head, rows)
         rep.lines.append("cpu: process CPU time of all the plan() calls; end off dock: where the last plan ends, "
                          "against the dock pose (B's first plan is not required to end there)")
@@ -607,15 +626,20 @@ class ClipperBench:
 class ObstacleBench:
     """Section 4: method B's replans with no obstacle and with ``count`` small obstacles off the route."""
 
-    def __init__(self, n: int, count: int = 10, scenario: Path | None = None):
+    def __init__(self, n: int, count: int = 10, scenario: Path | None = None,
+                 variants: Sequence[str] = DEFAULT_VARIANTS):
         from messages.scenario import load_scenario
 
-        sc = _with_method(load_scenario(scenario or SCENARIOS / "milliampere_open_harbor.toml"), "B")
-        self.sc = sc
+        sc = load_scenario(scenario or SCENARIOS / "milliampere_open_harbor.toml")
+        self.sc = _with_method(sc, "B")
         self.count = count
         self.obstacles = place_obstacles(sc, count)
-        self.cases = [_ReplanCase("B, no obstacle", dataclasses.replace(sc, obstacles=()), n),
-                      _ReplanCase(f"B, {count} obstacles", dataclasses.replace(sc, obstacles=self.obstacles), n)]
+        self.cases = []
+        for v in variants:
+            b = _with_method(sc, "B", v)
+            self.cases += [_ReplanCase(f"{_case_label('B', v)}, no obstacle", dataclasses.replace(b, obstacles=()), n),
+                           _ReplanCase(f"{_case_label('B', v)}, {count} obstacles",
+                                       dataclasses.replace(b, obstacles=self.obstacles), n)]
         self.n = n
 
     def repeat(self, r: int) -> None:
@@ -638,15 +662,18 @@ class ObstacleBench:
                                    f["ms_per_iteration"],
                                    None if f["eval_share"] is None else 100 * f["eval_share"],
                                    f"{f['failures']}/{f['plans']}", f["nlp_size"]] for f in figs])
-        ratio = _ratio(figs[1]["warm_median_ms"], figs[0]["warm_median_ms"])
-        ratio_first = _ratio(figs[1]["first_median_ms"], figs[0]["first_median_ms"])
-        ratio_it = _ratio(figs[1]["ms_per_iteration"], figs[0]["ms_per_iteration"])
-        rep.lines.append(f"{self.count} obstacles / none: warm median {_num(ratio)}×, first solve "
-                         f"{_num(ratio_first)}×, "
-                         f"cost per iteration {_num(ratio_it)}×")
-        rep.goals.append(verdict(Goal(f"B: warm median, {self.count} obstacles / none", 1.5, "×"), ratio))
-        rep.data = {"cases": figs, "ratio_warm_median": ratio, "ratio_first": ratio_first,
-                    "ratio_per_iteration": ratio_it,
+        ratios = {}
+        for none, many in zip(figs[0::2], figs[1::2]):
+            which = none["label"].rsplit(", ", 1)[0]
+            ratio = _ratio(many["warm_median_ms"], none["warm_median_ms"])
+            ratio_first = _ratio(many["first_median_ms"], none["first_median_ms"])
+            ratio_it = _ratio(many["ms_per_iteration"], none["ms_per_iteration"])
+            rep.lines.append(f"{which}: {self.count} obstacles / none: warm median {_num(ratio)}×, first solve "
+                             f"{_num(ratio_first)}×, cost per iteration {_num(ratio_it)}×")
+            rep.goals.append(verdict(Goal(f"{which}: warm median, {self.count} obstacles / none", 1.5, "×"), ratio))
+            ratios[which] = {"ratio_warm_median": ratio, "ratio_first": ratio_first, "ratio_per_iteration": ratio_it}
+        first = next(iter(ratios.values()))
+        rep.data = {"cases": figs, **first, "by_variant": ratios,
                     "obstacles": [list(map(list, o.polygon)) for o in self.obstacles]}
         return [rep]
 
@@ -820,7 +847,7 @@ def _parse_only(text: str | None) -> list[str]:
 
 
 def run(only: Sequence[str], repeats: int, replans: int, progress: Callable[[str], None] | None = None,
-        workdir: Path | None = None) -> tuple[list[Report], dict[str, Any]]:
+        workdir: Path | None = None, variants: Sequence[str] = DEFAULT_VARIANTS) -> tuple[list[Report], dict[str, Any]]:
     """Run the selected sections interleaved for ``repeats`` rounds; the reports and the machine's state."""
     say = progress or (lambda s: None)
     before = _machine()
@@ -830,11 +857,11 @@ def run(only: Sequence[str], repeats: int, replans: int, progress: Callable[[str
         methods = [m for m in ("direct", "A", "B") if "replans" in only]
         if methods or "thesis" in only:
             say("building the replan cases ...")
-            benches.append(("replans/thesis", ReplanBench(methods, "thesis" in only, replans)))
+            benches.append(("replans/thesis", ReplanBench(methods, "thesis" in only, replans, variants=variants)))
         if "clipper" in only:
-            benches.append(("clipper", ClipperBench()))
+            benches.append(("clipper", ClipperBench(variants=variants)))
         if "obstacles" in only:
-            benches.append(("obstacles", ObstacleBench(replans)))
+            benches.append(("obstacles", ObstacleBench(replans, variants=variants)))
         if "lockstep" in only:
             benches.append(("lockstep", LockstepBench(Path(tmp))))
         for r in range(repeats):
@@ -844,7 +871,7 @@ def run(only: Sequence[str], repeats: int, replans: int, progress: Callable[[str
                 say(f"repeat {r + 1}/{repeats}: {name} {time.perf_counter() - t0:.0f} s")
         reports = [rep for _, bench in benches for rep in bench.reports()]
     after = _machine()
-    meta = {"repeats": repeats, "replans": replans, "sections": list(only), "wall_s": time.perf_counter() - t_start,
+    meta = {"repeats": repeats, "replans": replans, "sections": list(only), "variants": list(variants), "wall_s": time.perf_counter() - t_start,
             "machine": before, "loadavg_after": after.get("loadavg")}
     return reports, meta
 
@@ -863,16 +890,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--only", metavar="SECTION[,..]", help=f"sections to run: {', '.join(SECTIONS)} (default all)")
     ap.add_argument("--json", metavar="FILE", help="write the results as JSON to FILE")
     ap.add_argument("--replans", type=int, default=12, help="plans per replan sequence (default 12: 120 s of sim)")
+    ap.add_argument("--variants", metavar="NAME[,..]", default=",".join(DEFAULT_VARIANTS),
+                    help=f"solver set-ups side by side: {', '.join(VARIANTS)} (default {','.join(DEFAULT_VARIANTS)})")
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.replans < 2:
         ap.error("--repeats must be >= 1 and --replans >= 2")
     only = _parse_only(args.only)
-    reports, meta = run(only, args.repeats, args.replans, progress=lambda s: print(s, file=sys.stderr, flush=True))
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    bad = [v for v in variants if v not in VARIANTS]
+    if bad or not variants:
+        ap.error(f"--variants: unknown {', '.join(bad) or '(none given)'}; choose from {', '.join(VARIANTS)}")
+    reports, meta = run(only, args.repeats, args.replans, progress=lambda s: print(s, file=sys.stderr, flush=True),
+                        variants=variants)
     m = meta["machine"]
     load = m.get("loadavg")
     load_after = meta.get("loadavg_after")
     print(f"Berth performance (issue 15): python {m['python']}, casadi {m['casadi']}, {m['cpus']} CPUs; "
-          f"{args.repeats} interleaved repeats; {meta['wall_s']:.0f} s; load average "
+          f"{args.repeats} interleaved repeats; solver variants {', '.join(variants)}; {meta['wall_s']:.0f} s; load average "
           f"{'-' if load is None else ' '.join(f'{v:.2f}' for v in load)} before, "
           f"{'-' if load_after is None else ' '.join(f'{v:.2f}' for v in load_after)} after")
     for rep in reports:
