@@ -28,10 +28,10 @@ from the same run. Solve times are the solver calls' wall time as the planner re
 against the rest (IPOPT itself: mostly the MUMPS factorisations).
 
     python -m benchmarks.perf [--repeats R] [--only replans,thesis,clipper,obstacles,lockstep] [--json FILE]
-                              [--replans N] [--variants ipopt,ipopt-pd,fatrop,fatrop-pd]
+                              [--replans N] [--variants ipopt,ipopt-pd,fatrop,fatrop-pd,fatrop-pd-ipopt]
 
 ``--variants``: the solver set-ups run side by side in sections 1, 3 and 4 (``VARIANTS``: the ``[planner]``
-keys each sets; default ``ipopt,ipopt-pd``, the shipped default and the primal-dual warm start). The first
+keys each sets, ``solver``, ``warm_start`` and ``fallback_solver``; default ``ipopt,ipopt-pd``, the shipped default and the primal-dual warm start). The first
 variant is the reference: the thesis-like formulation is paired with direct under it.
 
 Nothing here asserts a time; the machine's load average is printed with the results.
@@ -60,10 +60,12 @@ __all__ = ["Goal", "SECTIONS", "verdict", "place_obstacles", "main"]
 
 SECTIONS = ("replans", "thesis", "clipper", "obstacles", "lockstep")
 VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
-    "ipopt": ("IPOPT", {"solver": "ipopt", "warm_start": "primal"}),
-    "ipopt-pd": ("IPOPT primal-dual", {"solver": "ipopt", "warm_start": "primal_dual"}),
-    "fatrop": ("fatrop", {"solver": "fatrop", "warm_start": "primal"}),
-    "fatrop-pd": ("fatrop primal-dual", {"solver": "fatrop", "warm_start": "primal_dual"}),
+    "ipopt": ("IPOPT", {"solver": "ipopt", "warm_start": "primal", "fallback_solver": "none"}),
+    "ipopt-pd": ("IPOPT primal-dual", {"solver": "ipopt", "warm_start": "primal_dual", "fallback_solver": "none"}),
+    "fatrop": ("fatrop", {"solver": "fatrop", "warm_start": "primal", "fallback_solver": "none"}),
+    "fatrop-pd": ("fatrop primal-dual", {"solver": "fatrop", "warm_start": "primal_dual", "fallback_solver": "none"}),
+    "fatrop-pd-ipopt": ("fatrop primal-dual, IPOPT fallback", {"solver": "fatrop", "warm_start": "primal_dual",
+                                                               "fallback_solver": "ipopt"}),
 }
 """Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``)."""
 DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")

@@ -217,6 +217,9 @@ class PlannerConfig:
     """Legendre collocation degree."""
     solver: str = "ipopt"
     """ipopt | fatrop"""
+    fallback_solver: str = "none"
+    """none | ipopt: a solve the solver (fatrop) fails, or leaves unconverged after 100 iterations, is made again by
+    IPOPT from the same guess (see OCPSettings.fallback)."""
     warm_start: str = "primal"
     """What a replan takes from the previous plan: primal (its shifted states and controls) | primal_dual (also
     its shifted multipliers, the solver in warm-start mode: about half the iterations; see OCPSettings)."""
@@ -597,6 +600,11 @@ def _validate(sc: Scenario) -> Scenario:
     _choice(src, "planner.method", sc.planner.method, METHODS)
     _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
     _choice(src, "planner.warm_start", sc.planner.warm_start, ("primal", "primal_dual"))
+    _choice(src, "planner.fallback_solver", sc.planner.fallback_solver, ("none", "ipopt"))
+    if sc.planner.fallback_solver == "ipopt" and sc.planner.solver == "ipopt":
+        raise ScenarioError(f"{src}: planner.fallback_solver = 'ipopt' follows a faster solver that failed; with "
+                            "planner.solver = 'ipopt' it would repeat the same solve: set planner.solver = 'fatrop' "
+                            "or drop fallback_solver")
     _choice(src, "control.mode", sc.control.mode, CONTROL_MODES)
     _choice(src, "run.pace", sc.run.pace, PACES)
     _choice(src, "run.plant", sc.run.plant, PLANT_PLACES)

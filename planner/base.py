@@ -74,7 +74,8 @@ def ocp_settings(planner_cfg, n_halfspaces: int) -> OCPSettings:
     """OCP settings from a scenario's [planner] section; half-space rows sized to what the method uses
     (padding rows cost as much as real ones)."""
     return OCPSettings(horizon_s=planner_cfg.horizon_s, intervals=planner_cfg.intervals, degree=planner_cfg.degree,
-                       solver=planner_cfg.solver, warm_start=planner_cfg.warm_start, max_halfspaces=max(3, int(n_halfspaces)),
+                       solver=planner_cfg.solver, warm_start=planner_cfg.warm_start,
+                       fallback=planner_cfg.fallback_solver, max_halfspaces=max(3, int(n_halfspaces)),
                        margin_m=planner_cfg.margin_m, max_iter=planner_cfg.max_iterations,
                        max_cpu_time_s=planner_cfg.max_solve_time_s, slack_max=math.inf if planner_cfg.max_slack_m is None else planner_cfg.max_slack_m,
                        spatial_at_collocation=planner_cfg.constrain_collocation_points,

@@ -85,6 +85,7 @@ __all__ = [
 
 SOLVERS = ("ipopt", "fatrop")
 WARM_STARTS = ("primal", "primal_dual")
+FALLBACKS = ("none", "ipopt")
 SCHEMES = ("legendre", "radau")
 
 
@@ -630,6 +631,13 @@ class OCPSettings:
     iterations, fatrop 15 -> 12, the same optima to 1e-7; a cold solve (no previous plan) is unchanged."""
     warm_mu_init: float = 1e-4
     """The barrier parameter a 'primal_dual' warm start begins with (IPOPT and fatrop ``mu_init``)."""
+    fallback: str = "none"
+    """'ipopt': when the solver (fatrop) fails or stops at ``fallback_after`` iterations, the same solve is
+    made again by IPOPT (MUMPS) from the same guess, cold, and its result is the plan ('none': the failure is
+    the result). fatrop is ~2x cheaper per iteration (milliAmpere, N = 60) but needs 100+ iterations on some
+    milliAmpere problems and fails the Northern Clipper's; the fallback bounds what that costs."""
+    fallback_after: int = 100
+    """The fast solver's iteration limit when a fallback follows (``max_iter`` still limits the fallback)."""
     solver_options: Mapping[str, Any] = field(default_factory=dict)
     """Extra options for nlpsol, e.g. {'ipopt.print_level': 5}; they override the defaults."""
 
@@ -647,6 +655,13 @@ class OCPSettings:
             raise PlannerConfigError(f"OCPSettings.scheme must be one of {SCHEMES}, got {self.scheme!r}")
         if self.solver not in SOLVERS:
             raise PlannerConfigError(f"OCPSettings.solver must be one of {SOLVERS}, got {self.solver!r}")
+        if self.fallback not in FALLBACKS:
+            raise PlannerConfigError(f"OCPSettings.fallback must be one of {FALLBACKS}, got {self.fallback!r}")
+        if self.fallback == "ipopt" and self.solver == "ipopt":
+            raise PlannerConfigError("OCPSettings.fallback = 'ipopt' needs another solver first (solver = 'fatrop'); "
+                                     "IPOPT after IPOPT would repeat the same solve")
+        if int(self.fallback_after) != self.fallback_after or self.fallback_after < 1:
+            raise PlannerConfigError(f"OCPSettings.fallback_after must be an integer >= 1, got {self.fallback_after!r}")
         if self.warm_start not in WARM_STARTS:
             raise PlannerConfigError(f"OCPSettings.warm_start must be one of {WARM_STARTS}, got {self.warm_start!r}")
         if not (self.warm_mu_init > 0 and math.isfinite(self.warm_mu_init)):
@@ -1126,12 +1141,16 @@ class DockingOCP:
         nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
         self._solver, self.linear_solver = self._make_solver(nlp, eq)
         self._warm_solver = self._make_solver(nlp, eq, warm=True)[0] if st.warm_start == "primal_dual" else None
+        self._fallback = None
+        if st.fallback == "ipopt":
+            self._fallback, self.fallback_linear_solver = self._make_solver(nlp, eq, kind="ipopt")
         self._last_solver = self._solver
         """The solver instance of the last ``solve`` (its ``stats()``)."""
 
-    def _make_solver(self, nlp, eq, warm: bool = False):
+    def _make_solver(self, nlp, eq, warm: bool = False, kind: str | None = None):
         st = self.settings
-        if st.solver == "ipopt":
+        kind = kind or st.solver
+        if kind == "ipopt":
             opts = {
                 "print_time": False,
                 "error_on_fail": False,
@@ -1149,14 +1168,16 @@ class DockingOCP:
                              "ipopt.warm_start_bound_push": 1e-6, "ipopt.warm_start_bound_frac": 1e-6,
                              "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_slack_bound_frac": 1e-6,
                              "ipopt.warm_start_mult_bound_push": 1e-6})
-            opts.update(st.solver_options)
+            if kind == st.solver:
+                opts.update(st.solver_options)
             return ca.nlpsol("docking_ocp", "ipopt", nlp, opts), str(opts["ipopt.linear_solver"])
         opts = {
             "print_time": False,
             "error_on_fail": False,
             "structure_detection": "auto",
             "equality": eq,
-            "fatrop": {"print_level": 0, "max_iter": int(st.max_iter), "tol": float(st.tol)},
+            "fatrop": {"print_level": 0, "tol": float(st.tol),
+                       "max_iter": int(min(st.max_iter, st.fallback_after) if st.fallback != "none" else st.max_iter)},
         }
         if warm:
             opts["fatrop"]["mu_init"] = float(st.warm_mu_init)
@@ -1306,7 +1327,34 @@ class DockingOCP:
             success, status = False, f"solver_exception: {exc}"
         elapsed = time.perf_counter() - t_start
         res = self._result(wopt, f, success, status, stats, elapsed, goal, t0)
-        return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
+        res = dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
+        if not success and self._fallback is not None:
+            res = self._solve_fallback(res, args, goal, t0)
+        return res
+
+    def _solve_fallback(self, first: OCPResult, args: dict, goal, t0: float) -> OCPResult:
+        """IPOPT, cold, from the guess the failed solve started from; the time and iterations of both count."""
+        args = {k: v for k, v in args.items() if k not in ("lam_x0", "lam_g0")}
+        self._last_solver = self._fallback
+        t_start = time.perf_counter()
+        lam_x = lam_g = None
+        try:
+            sol = self._fallback(**args)
+            stats = self._fallback.stats()
+            wopt = np.clip(np.array(sol["x"]).ravel(), args["lbx"], args["ubx"])
+            lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
+            f = float(sol["f"])
+            success, status = bool(stats.get("success", False)), str(stats.get("return_status", "unknown"))
+        except RuntimeError as exc:
+            stats, wopt, f = {}, args["x0"], math.nan
+            success, status = False, f"solver_exception: {exc}"
+        elapsed = time.perf_counter() - t_start
+        res = self._result(wopt, f, success, f"{status} (ipopt after {self.settings.solver}: {first.status})", stats,
+                           first.solve_time_s + elapsed, goal, t0)
+        return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=first.warm,
+                                   iterations=max(0, first.iterations) + res.iterations,
+                                   linear_solver=self.fallback_linear_solver,
+                                   solver=f"{self.settings.solver}, then ipopt")
 
     def _status(self, stats: dict) -> str:
         if self.settings.solver == "ipopt":
