@@ -107,6 +107,14 @@ class MethodBSettings:
     """Samples per OCP interval at which a plan is checked against the clearance ellipses."""
     max_repairs: int = 2
     """Re-solves per plan with the ellipses grown where the plan dips into them between constrained instants."""
+    active_ellipses: bool = True
+    """Give the OCP only the ellipses that can bind (issue 15): those the solve's guess brings a hull point within
+    ``near_level`` of (level q < near_level, q = 1 on the ellipse), plus any a solved plan enters at the checked
+    samples (``samples_per_interval``), re-solved from that plan until it enters none. The plan then keeps
+    outside every ellipse as with all of them in the OCP, whose size follows the ellipses that bind (a padding
+    row costs IPOPT as much as a real one). False: every known obstacle's ellipse in every solve."""
+    near_level: float = 4.0
+    """The level below which a guess's hull point puts an ellipse in the solve (4: within twice its semi-axes)."""
 
     def __post_init__(self):
         for name in ("clearance_m", "roadmap_margin_m"):
@@ -123,6 +131,8 @@ class MethodBSettings:
             if int(v) != v or v < (1 if name == "samples_per_interval" else 0):
                 raise PlannerConfigError(f"MethodBSettings.{name} must be a whole number >= "
                                          f"{1 if name == 'samples_per_interval' else 0}, got {v!r}")
+        if not (self.near_level > 1 and math.isfinite(self.near_level)):
+            raise PlannerConfigError(f"MethodBSettings.near_level must be a number > 1, got {self.near_level!r}")
         if not (0 < self.travel_fraction <= 1):
             raise PlannerConfigError(f"MethodBSettings.travel_fraction must lie in (0, 1], "
                                      f"got {self.travel_fraction!r}")
@@ -187,7 +197,7 @@ class MethodB(PlanningMethod):
                 pass
         self._ocp: DockingOCP | None = None
         self._ocp_shape = (0, 0)
-        self._want_shape = (max(3, n_rows), int(settings.max_ellipses))
+        self._want_shape = (max(3, n_rows), 0 if self.opts.active_ellipses else int(settings.max_ellipses))
         self._base_ellipses: dict[int, tuple[bytes, Ellipse]] = {}
         self.roadmap: RoadmapPlan | None = None
         self.roadmap_on = ""
@@ -316,6 +326,24 @@ class MethodB(PlanningMethod):
 
     def _hull_factor(self, e: Ellipse) -> float:
         return chord_factor(self.hull_chord, float(e.semi_axes[1]))
+
+    def _near(self, ellipses: Sequence[Ellipse], guess) -> set[int]:
+        """Indices of the ellipses a hull point of the guess's poses comes within ``near_level`` of."""
+        if guess is None or not ellipses:
+            return set(range(len(ellipses))) if guess is None else set()
+        pts = _world_points(self.points, np.asarray(guess.x, dtype=float)[:, :3]).reshape(-1, 2)
+        return {i for i, e in enumerate(ellipses) if float(np.min(e.level(pts))) < self.opts.near_level}
+
+    def _entered(self, res: OCPResult, ellipses: Sequence[Ellipse], active: set[int]) -> set[int]:
+        """Indices of the ellipses not in the solve that the plan's hull points enter (level < 1) at the boundary
+        instants or at ``samples_per_interval`` samples per interval."""
+        rest = [i for i in range(len(ellipses)) if i not in active]
+        if not rest:
+            return set()
+        m = self.opts.samples_per_interval
+        ts = np.linspace(res.t[0], res.t[-1], m * (len(res.t) - 1) + 1)
+        pts = _world_points(self.points, res.sample(ts)[:, :3]).reshape(-1, 2)
+        return {i for i in rest if float(np.min(ellipses[i].level(pts))) < 1.0}
 
     def _dips(self, res: OCPResult, statics, skip: set[int]) -> dict[int, float]:
         """Obstacles whose clearance ellipse (times the hull-chord factor) the planned hull points enter between
@@ -467,31 +495,53 @@ class MethodB(PlanningMethod):
         closing = self._ellipses_on_route(rm.waypoints, x0, ellipses, statics)
         if closing:  # evidence for the hybrid method: the road map's passage is closed to the OCP
             info["ellipses_block_route"] = closing
-        ocp = self._get_ocp(len(polygon_halfspaces(self.s_set)[1]), len(ellipses))
+        n_rows = len(polygon_halfspaces(self.s_set)[1])
+        active = self._near(ellipses, warm) if self.opts.active_ellipses else set(range(len(ellipses)))
+
+        def subset():
+            return [ellipses[i] for i in sorted(active)] or None
+
+        ocp = self._get_ocp(n_rows, len(active))
         weights = self._slack_weights(ocp, x0, dock)
         moving = self.dynamic.spatial(t, x0, world, t + ocp.times, self.previous) or None
-        res = ocp.solve(x0, dock, polygon=self.s_set, ellipses=ellipses or None, warm_start=warm, weights=weights,
+        res = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(), warm_start=warm, weights=weights,
                         t0=t, spatial=moving)
         spent, iters, repairs = res.solve_time_s, res.iterations, 0
         if not res.success and (kind == "roadmap" or (moving and moving.get("moving_ellipses"))):
             # the straight-line guess (or, with predicted moving obstacles, the shifted plan) crosses what the
             # constraints forbid (IPOPT: "infeasible"): start again at rest where the vessel is, which every
             # ellipse that does not hold the vessel admits
-            again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=ellipses or None,
+            again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(),
                               warm_start=self._hold_guess(t, x0, dock), weights=weights, t0=t, spatial=moving)
             spent, iters = spent + again.solve_time_s, iters + max(again.iterations, 0)
             info["guess_failed"] = f"{kind}: {res.status}"
             kind, res = "hold", replace(again, solve_time_s=spent, iterations=iters)
             info["guess"] = kind
+        # the ellipses left out that the plan enters: into the solve, and solve again from the plan
+        added = 0
+        while res.success and self.opts.active_ellipses:
+            entered = self._entered(res, ellipses, active)
+            if not entered:
+                break
+            active |= entered
+            added += len(entered)
+            ocp = self._get_ocp(n_rows, len(active))
+            again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(), warm_start=res, weights=weights,
+                              t0=t, spatial=moving)
+            spent, iters = spent + again.solve_time_s, iters + max(again.iterations, 0)
+            res = replace(again, solve_time_s=spent, iterations=iters)
         # repair: grow the ellipses the plan dips into between the constrained instants and solve again
+        index = {ob.id: i for i, ob in enumerate(statics)}
         while res.success and repairs < self.opts.max_repairs:
             dips = self._dips(res, statics, self._shrunk)
             if not dips:
                 break
             for i, q in dips.items():
                 self._sweep_k[i] *= (1.0 + 1e-2) / math.sqrt(max(q, 0.25))
+                active.add(index[i])
             ellipses, warnings = self._scaled_ellipses(statics, x0, dock)
-            again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=ellipses or None, warm_start=res,
+            ocp = self._get_ocp(n_rows, len(active))
+            again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(), warm_start=res,
                               weights=weights, t0=t, spatial=moving)
             spent, iters, repairs = spent + again.solve_time_s, iters + max(again.iterations, 0), repairs + 1
             if not again.success:
@@ -511,6 +561,9 @@ class MethodB(PlanningMethod):
             self.previous = res
         else:
             self.counts["solve_failures"] += 1
+        if self.opts.active_ellipses:
+            info["ellipses_in_solve"] = len(active)
+            info["ellipses_added"] = added
         info.update({"ellipse_scale": [self._scales[o.id] for o in statics],
                      "hull_points": len(self.points), "repairs": repairs, "slack_max_m": float(res.slack_max)})
         if warnings:
