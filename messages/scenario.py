@@ -220,9 +220,10 @@ class PlannerConfig:
     fallback_solver: str = "none"
     """none | ipopt: a solve the solver (fatrop) fails, or leaves unconverged after 100 iterations, is made again by
     IPOPT from the same guess (see OCPSettings.fallback)."""
-    warm_start: str = "primal"
+    warm_start: str = "auto"
     """What a replan takes from the previous plan: primal (its shifted states and controls) | primal_dual (also
-    its shifted multipliers, the solver in warm-start mode: about half the iterations; see OCPSettings)."""
+    its shifted multipliers, the solver in warm-start mode; see OCPSettings) | auto (primal_dual for method direct,
+    where it halves IPOPT's iterations, primal for A and B, where it did not pay: issue 15)."""
     latency_steps: int = 0
     """In lockstep: a plan made from step k takes effect at step k + latency_steps."""
     dynamic_obstacles: str = "wait"
@@ -599,7 +600,7 @@ def _validate(sc: Scenario) -> Scenario:
             raise ScenarioError(f"{src}: vessel.ports.{role}.factor must not be 0 (SI = factor * value + offset)")
     _choice(src, "planner.method", sc.planner.method, METHODS)
     _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
-    _choice(src, "planner.warm_start", sc.planner.warm_start, ("primal", "primal_dual"))
+    _choice(src, "planner.warm_start", sc.planner.warm_start, ("auto", "primal", "primal_dual"))
     _choice(src, "planner.fallback_solver", sc.planner.fallback_solver, ("none", "ipopt"))
     if sc.planner.fallback_solver == "ipopt" and sc.planner.solver == "ipopt":
         raise ScenarioError(f"{src}: planner.fallback_solver = 'ipopt' follows a faster solver that failed; with "

@@ -74,12 +74,21 @@ def ocp_settings(planner_cfg, n_halfspaces: int) -> OCPSettings:
     """OCP settings from a scenario's [planner] section; half-space rows sized to what the method uses
     (padding rows cost as much as real ones)."""
     return OCPSettings(horizon_s=planner_cfg.horizon_s, intervals=planner_cfg.intervals, degree=planner_cfg.degree,
-                       solver=planner_cfg.solver, warm_start=planner_cfg.warm_start,
+                       solver=planner_cfg.solver, warm_start=warm_start(planner_cfg),
                        fallback=planner_cfg.fallback_solver, max_halfspaces=max(3, int(n_halfspaces)),
                        margin_m=planner_cfg.margin_m, max_iter=planner_cfg.max_iterations,
                        max_cpu_time_s=planner_cfg.max_solve_time_s, slack_max=math.inf if planner_cfg.max_slack_m is None else planner_cfg.max_slack_m,
                        spatial_at_collocation=planner_cfg.constrain_collocation_points,
                        terminal_rest=terminal_rest(planner_cfg))
+
+
+def warm_start(planner_cfg) -> str:
+    """A scenario's ``planner.warm_start``, ``auto`` resolved: primal-dual for method direct (measured, issue 15,
+    milliAmpere closed loop: IPOPT 17.5 -> 9.5 iterations a replan, CPU 184 -> 110 ms; its shipped scenarios dock
+    as before, within 0.6 % of the time), primal for the others (A: no gain, B: none either, a first plan slower)."""
+    if planner_cfg.warm_start == "auto":
+        return "primal_dual" if planner_cfg.method == "direct" else "primal"
+    return planner_cfg.warm_start
 
 
 def terminal_rest(planner_cfg) -> bool:

@@ -127,13 +127,17 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp():
     data = {"name": "warm_start_key", "vessel": {"model": "milliampere"}, "harbor": {"polygon": [list(p) for p in raw.harbor.polygon]},
             "start": {"pose": list(raw.start.pose)}, "dock": {"pose": list(raw.dock.pose)},
             "planner": {"method": "direct", "warm_start": "duals"}}
-    with pytest.raises(ScenarioError, match=r"planner\.warm_start = 'duals' is not one of 'primal', 'primal_dual'"):
+    with pytest.raises(ScenarioError,
+                       match=r"planner\.warm_start = 'duals' is not one of 'auto', 'primal', 'primal_dual'"):
         scenario_from_dict(data)
-    data["planner"]["warm_start"] = "primal_dual"
+    data["planner"]["warm_start"] = "primal"
     sc = scenario_from_dict(data)
-    assert ocp_settings(sc.planner, 4).warm_start == "primal_dual"
-    data["planner"].pop("warm_start")
-    assert ocp_settings(scenario_from_dict(data).planner, 4).warm_start == "primal"
+    assert ocp_settings(sc.planner, 4).warm_start == "primal"
+    data["planner"].pop("warm_start")  # auto: primal-dual for direct, primal for A and B
+    assert ocp_settings(scenario_from_dict(data).planner, 4).warm_start == "primal_dual"
+    for method in ("A", "B"):
+        data["planner"]["method"] = method
+        assert ocp_settings(scenario_from_dict(data).planner, 4).warm_start == "primal"
 
 
 @pytest.mark.integration
@@ -143,7 +147,7 @@ def test_lockstep_docking_with_the_primal_dual_warm_start(berth_run):
     warm-started primal-dual, and no solve fails."""
     from berth.testing import assert_docked, assert_no_collision
 
-    r = berth_run(OPEN_HARBOR, overrides={"planner": {"warm_start": "primal_dual"}})
+    r = berth_run(OPEN_HARBOR, overrides={"planner": {"warm_start": "primal_dual"}})  # direct: also the default
     assert r.exit_code == 0, r.failure
     assert_no_collision(r)
     assert_docked(r, position_m=0.5, heading_deg=5)
