@@ -625,10 +625,12 @@ class OCPSettings:
     """IPOPT barrier strategy: 'adaptive' or 'monotone'."""
     warm_start: str = "primal"
     """What a replan takes from the previous plan: 'primal' (the shifted states and controls; the solver starts
-    its multipliers and barrier afresh) or 'primal_dual' (also the shifted multipliers of every bound and row,
-    and the solver in warm-start mode: IPOPT ``warm_start_init_point`` with ``mu_init`` 1e-4 and bound pushes
-    1e-6, fatrop ``mu_init`` 1e-4). Measured on the milliAmpere direct replans (issue 15): IPOPT 16 -> 9
-    iterations, fatrop 15 -> 12, the same optima to 1e-7; a cold solve (no previous plan) is unchanged."""
+    its multipliers and barrier afresh) or 'primal_dual' (also the row multipliers, shifted with the plan, see
+    ``DockingOCP._dual_guess``, and a second solver instance in warm-start mode: IPOPT ``warm_start_init_point``
+    with ``mu_init`` ``warm_mu_init`` and bound pushes 1e-6, fatrop ``mu_init``). Measured on the milliAmpere
+    direct replans (issue 15): IPOPT 16 -> 9-11 iterations, CPU 158 -> 107 ms a replan, fatrop 15 -> 12-13,
+    the same optima to 3e-9; on method A's and B's replans it did not pay (as many iterations or more). A solve
+    without a previous plan of this OCP, or shifted by a fraction of an interval, runs the cold solver."""
     warm_mu_init: float = 1e-4
     """The barrier parameter a 'primal_dual' warm start begins with (IPOPT and fatrop ``mu_init``)."""
     fallback: str = "none"
