@@ -31,7 +31,8 @@ against the rest (IPOPT itself: mostly the MUMPS factorisations).
                               [--replans N] [--variants ipopt,ipopt-pd,fatrop,fatrop-pd,fatrop-pd-ipopt]
 
 ``--variants``: the solver set-ups run side by side in sections 1, 3 and 4 (``VARIANTS``: the ``[planner]``
-keys each sets, ``solver``, ``warm_start`` and ``fallback_solver``; default ``ipopt,ipopt-pd``, the shipped default and the primal-dual warm start). The first
+keys each sets, ``solver``, ``warm_start`` and ``fallback_solver``; default ``ipopt,ipopt-pd``: the set-up
+before issue 15 and the primal-dual warm start, the default for method direct since). The first
 variant is the reference: the thesis-like formulation is paired with direct under it.
 
 Nothing here asserts a time; the machine's load average is printed with the results.
@@ -67,7 +68,9 @@ VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
     "fatrop-pd-ipopt": ("fatrop primal-dual, IPOPT fallback", {"solver": "fatrop", "warm_start": "primal_dual",
                                                                "fallback_solver": "ipopt"}),
 }
-"""Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``)."""
+"""Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``,
+``fallback_solver``). ``ipopt`` is the set-up before issue 15; the default since is ``ipopt-pd`` for method
+direct and ``ipopt`` for A and B (``warm_start = "auto"``)."""
 DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
