@@ -4,51 +4,20 @@ Chromium (driven over the WebDriver protocol by chromedriver, no selenium); in t
 the origin's and the blue one to its right. Skipped without Debian's chromium and chromium-driver."""
 from __future__ import annotations
 
-import base64
-import json
 import os
-import shutil
 import signal
-import socket
 import subprocess
 import time
-import urllib.error
-import urllib.request
 
 import numpy as np
 import pytest
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+from _browser import Browser, free_port, needs_browser, wait_port
 
-CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
+pytestmark = [pytest.mark.integration, pytest.mark.slow,
+              pytest.mark.serial]  # a browser with a software GPU on 2 cores: nothing beside it
+
 RED, BLUE, GREEN = [255, 0, 0], [0, 0, 255], [0, 255, 0]
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def wait_port(port: int, timeout: float = 30) -> None:
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-            return
-        except OSError:
-            assert time.monotonic() < deadline, f"nothing listens on {port}"
-            time.sleep(0.2)
-
-
-def webdriver(port: int, method: str, path: str, body=None) -> dict:
-    req = urllib.request.Request(f"http://127.0.0.1:{port}{path}", method=method,
-                                 data=None if body is None else json.dumps(body).encode(),
-                                 headers={"Content-Type": "application/json"})
-    try:
-        return json.loads(urllib.request.urlopen(req, timeout=120).read())["value"]
-    except urllib.error.HTTPError as exc:
-        raise AssertionError(f"webdriver {method} {path}: {exc.read()[:800]!r}") from None
 
 
 def centroid(img: np.ndarray, color) -> np.ndarray | None:
@@ -58,10 +27,9 @@ def centroid(img: np.ndarray, color) -> np.ndarray | None:
     return np.array([cols.mean(), rows.mean()]) if len(rows) > 20 else None
 
 
-@pytest.mark.skipif(CHROMIUM is None or DRIVER is None, reason="needs chromium and chromium-driver")
+@needs_browser
 def test_north_is_up_and_east_right_in_the_viewer(tmp_path):
     import rerun as rr
-    from PIL import Image
 
     from messages.recording import APP_ID, default_blueprint, log_map_frame, rerun_cli
 
@@ -74,35 +42,25 @@ def test_north_is_up_and_east_right_in_the_viewer(tmp_path):
     rec.log("world/east", rr.Points2D([[0.0, 40.0]], colors=[BLUE], radii=[3.0]), static=True)
     rec.flush()
     rec.disconnect()
-    web, grpc, wd = free_port(), free_port(), free_port()
+    web, grpc = free_port(), free_port()
     viewer = subprocess.Popen([*rerun_cli(), "--web-viewer", "--web-viewer-port", str(web), "--port", str(grpc),
                                "--bind", "127.0.0.1", str(path)], stdout=open(tmp_path / "viewer.log", "w"),
                               stderr=subprocess.STDOUT, start_new_session=True, env={**os.environ, "BROWSER": "true"})
-    driver = subprocess.Popen([DRIVER, f"--port={wd}"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                              start_new_session=True)
     try:
         wait_port(web)
-        wait_port(wd)
-        sid = webdriver(wd, "POST", "/session", {"capabilities": {"alwaysMatch": {"goog:chromeOptions": {
-            "binary": CHROMIUM, "args": ["--headless=new", "--no-sandbox", "--use-angle=swiftshader",
-                                         "--enable-unsafe-swiftshader", "--window-size=1600,1000"]}}}})["sessionId"]
-        webdriver(wd, "POST", f"/session/{sid}/url",
-                  {"url": f"http://127.0.0.1:{web}?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy"})
-        found = None
-        deadline = time.monotonic() + 120  # the wasm viewer takes ~30 s to start here
-        while time.monotonic() < deadline:
-            time.sleep(5)
-            png = tmp_path / "shot.png"
-            png.write_bytes(base64.b64decode(webdriver(wd, "GET", f"/session/{sid}/screenshot")))
-            img = np.asarray(Image.open(png).convert("RGB"))
-            found = [centroid(img, c) for c in (GREEN, RED, BLUE)]
-            if all(c is not None for c in found):
-                break
-        webdriver(wd, "DELETE", f"/session/{sid}")
+        with Browser(tmp_path / "profile", window=(1600, 1000)) as browser:
+            browser.get(f"http://127.0.0.1:{web}?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}%2Fproxy")
+            found = None
+            deadline = time.monotonic() + 120  # the wasm viewer takes ~30 s to start here
+            while time.monotonic() < deadline:
+                time.sleep(5)
+                img = browser.screenshot(tmp_path / "shot.png")
+                found = [centroid(img, c) for c in (GREEN, RED, BLUE)]
+                if all(c is not None for c in found):
+                    break
     finally:
-        for p in (viewer, driver):
-            os.killpg(p.pid, signal.SIGTERM)
-            p.wait(10)
+        os.killpg(viewer.pid, signal.SIGTERM)
+        viewer.wait(10)
     assert found is not None and all(c is not None for c in found), f"the marks were not drawn: {found}"
     origin, north, east = found
     up, right = origin - north, east - origin  # screen rows grow downwards

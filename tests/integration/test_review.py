@@ -8,13 +8,10 @@ viewer's start-up on a software GPU on a loaded 2-core machine): it is ``serial`
 """
 from __future__ import annotations
 
-import base64
 import csv
 import json
-import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -25,6 +22,7 @@ import numpy as np
 import pytest
 
 from _berth import ROOT, berth, env_for, explain, run_once
+from _browser import Browser, free_port, listening, needs_browser
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
@@ -137,20 +135,6 @@ def _read_until(proc: subprocess.Popen, prefix: str, timeout: float) -> tuple[st
     raise AssertionError(f"no line starting {prefix!r} within {timeout} s: {lines}")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _listening(port: int) -> bool:
-    try:
-        with socket.create_connection(("127.0.0.1", port), timeout=0.5):
-            return True
-    except OSError:
-        return False
-
-
 @pytest.fixture(scope="module")
 def web_run(tmp_path_factory, fmu_dir) -> Path:
     """A short run of its own for the web viewer (the first 60 s of method A past the obstacles: ~3 s of CPU), so
@@ -164,7 +148,7 @@ def web_run(tmp_path_factory, fmu_dir) -> Path:
 @pytest.fixture
 def served(web_run, fmu_dir):
     """``berth review RUN --web`` serving ``web_run``: (process, url, web port, gRPC port); stopped after."""
-    web, grpc = _free_port(), _free_port()
+    web, grpc = free_port(), free_port()
     proc = subprocess.Popen([sys.executable, "-m", "berth.cli", "review", str(web_run), "--web", "--port", str(web),
                              "--grpc-port", str(grpc)], cwd=ROOT, env=env_for(fmu_dir), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
@@ -187,108 +171,44 @@ def test_review_web_serves_on_localhost_and_ctrl_c_stops_it(served):
     assert "Rerun" in page and "<canvas" in page
     out = subprocess.run(["ss", "-ltn"], capture_output=True, text=True).stdout if shutil.which("ss") else ""
     for port in (web, grpc):
-        assert _listening(port)
+        assert listening(port)
         if out:  # bound to 127.0.0.1, not 0.0.0.0
             assert f"127.0.0.1:{port} " in out and f"0.0.0.0:{port} " not in out, out
     proc.send_signal(signal.SIGINT)
     rest = proc.communicate(timeout=15)[0]
     assert proc.returncode == 0 and "stopped" in rest
     time.sleep(0.5)
-    assert not _listening(web) and not _listening(grpc)  # the viewer binary went with it
-
-
-CHROMIUM, CHROMEDRIVER = shutil.which("chromium"), shutil.which("chromedriver")
-
-
-class WebDriver:
-    """The few W3C WebDriver calls the test needs, over chromedriver's HTTP API (no selenium in the install)."""
-
-    def __init__(self, port: int):
-        self.base = f"http://127.0.0.1:{port}"
-        self.session = None
-
-    def _call(self, method: str, path: str, body: dict | None = None, timeout: float = 60):
-        data = None if body is None else json.dumps(body).encode()
-        req = urllib.request.Request(self.base + path, data=data, method=method,
-                                     headers={"Content-Type": "application/json"})
-        with urllib.request.urlopen(req, timeout=timeout) as r:
-            return json.loads(r.read() or b"{}").get("value")
-
-    def start(self, profile: Path) -> None:
-        args = ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--window-size=1280,800",
-                f"--user-data-dir={profile}"]
-        caps = {"capabilities": {"alwaysMatch": {"browserName": "chrome",
-                                                 "goog:chromeOptions": {"binary": CHROMIUM, "args": args}}}}
-        self.session = self._call("POST", "/session", caps, timeout=120)["sessionId"]
-
-    def get(self, url: str) -> None:
-        self._call("POST", f"/session/{self.session}/url", {"url": url}, timeout=120)
-
-    def js(self, script: str):
-        return self._call("POST", f"/session/{self.session}/execute/sync", {"script": script, "args": []})
-
-    def screenshot(self) -> bytes:
-        return base64.b64decode(self._call("GET", f"/session/{self.session}/screenshot"))
-
-    def quit(self) -> None:
-        if self.session:
-            try:
-                self._call("DELETE", f"/session/{self.session}", timeout=30)
-            except OSError:
-                pass
+    assert not listening(web) and not listening(grpc)  # the viewer binary went with it
 
 
 @pytest.mark.serial  # a browser with a software GPU on 2 cores: nothing beside it
-@pytest.mark.skipif(not (CHROMIUM and CHROMEDRIVER), reason="Debian's chromium and chromium-driver are not "
-                    "installed (make browser)")
+@needs_browser
 def test_review_web_shows_the_recording_in_headless_chromium(served, tmp_path):
     _, url, _, _ = served
-    port = _free_port()
-    driver_proc = subprocess.Popen([CHROMEDRIVER, f"--port={port}"], stdout=subprocess.DEVNULL,
-                                   stderr=subprocess.DEVNULL, start_new_session=True)
-    driver = WebDriver(port)
-    try:
-        deadline = time.monotonic() + 30
-        while not _listening(port):
-            assert time.monotonic() < deadline, "chromedriver did not start"
-            time.sleep(0.2)
-        driver.start(tmp_path / "profile")
-        driver.get(url)
+    with Browser(tmp_path / "profile") as browser:
+        browser.get(url)
         # the viewer's wasm takes ~30 s to start with a software GPU here (FACTS.md): wait for the canvas and then
         # for the recording to be drawn (a screenshot that is neither uniform nor the loading screen)
         deadline = time.monotonic() + 150
-        shot = None
+        img = None
         while time.monotonic() < deadline:
-            state = driver.js("const c = document.querySelector('canvas');"
-                              "return {canvas: !!c, w: c ? c.width : 0, h: c ? c.height : 0,"
-                              " text: document.body.innerText.slice(0, 400)};")
+            state = browser.js("const c = document.querySelector('canvas');"
+                               "return {canvas: !!c, w: c ? c.width : 0, h: c ? c.height : 0,"
+                               " text: document.body.innerText.slice(0, 400)};")
             if state["canvas"] and state["w"] > 300 and state["h"] > 300:
-                png = driver.screenshot()
-                (tmp_path / "viewer.png").write_bytes(png)
-                import matplotlib.image as mpimg
-
-                img = (mpimg.imread(tmp_path / "viewer.png")[..., :3] * 255).astype(np.int64).reshape(-1, 3)
-                colours = len(np.unique(img[:, 0] << 16 | img[:, 1] << 8 | img[:, 2]))
-                if colours > 200:
-                    shot = colours
+                shot = browser.screenshot(tmp_path / "viewer.png").astype(np.int64)
+                flat = shot.reshape(-1, 3)
+                if len(np.unique(flat[:, 0] << 16 | flat[:, 1] << 8 | flat[:, 2])) > 200:
+                    img = shot
                     break
             time.sleep(3)
-        assert shot, f"the viewer did not draw within 150 s: {state}; last screenshot {tmp_path / 'viewer.png'}"
-        text = driver.js("return document.body.innerText;") or ""
+        assert img is not None, f"the viewer did not draw within 150 s: {state}; last screenshot {tmp_path / 'viewer.png'}"
+        text = browser.js("return document.body.innerText;") or ""
         assert "error" not in text.lower(), text[:500]
-        # the map (the blueprint's left panel) shows the recording in colour: harbor, obstacles, plan, track; the
-        # viewer's own chrome, its welcome and loading screens are grey (measured: 16,833 coloured pixels in the
-        # map of method A's whole docking run in a 1280 x 800 window)
-        import matplotlib.image as mpimg
-
-        img = (mpimg.imread(tmp_path / "viewer.png")[..., :3] * 255).astype(int)
-        h, w = img.shape[:2]
-        panel = img[int(0.08 * h):int(0.92 * h), :int(0.6 * w)]
-        coloured = int(((panel.max(axis=-1) - panel.min(axis=-1)) > 60).sum())
-        assert coloured > 3000, f"only {coloured} coloured pixels in the map panel: {tmp_path / 'viewer.png'}"
-    finally:
-        driver.quit()
-        os.killpg(driver_proc.pid, signal.SIGTERM)
-        driver_proc.wait(10)
+    # the map (the blueprint's left panel) shows the recording in colour: harbor, obstacles, plan, track; the
+    # viewer's own chrome, its welcome and loading screens are grey (measured: 16,833 coloured pixels in the
+    # map of method A's whole docking run in a 1280 x 800 window)
+    h, w = img.shape[:2]
+    panel = img[int(0.08 * h):int(0.92 * h), :int(0.6 * w)]
+    coloured = int(((panel.max(axis=-1) - panel.min(axis=-1)) > 60).sum())
+    assert coloured > 3000, f"only {coloured} coloured pixels in the map panel: {tmp_path / 'viewer.png'}"
