@@ -183,17 +183,16 @@ def _web(run_dir: Path, args) -> int:
     except RuntimeError as exc:
         print(f"berth review: {exc}", file=sys.stderr)
         return 1
-    print(f"berth review: serving {rrd} with the Rerun web viewer (log {log})")
-    print(f"open {web_url(args.bind, args.port, grpc)}")
-    if args.bind not in ("127.0.0.1", "localhost", "::1"):
-        print(f"berth review: listening on {args.bind}: anyone who reaches this host can read the recording")
-    print("Ctrl-C stops it.", flush=True)
-
     def _terminate(signum, frame):  # SIGTERM, SIGHUP: stop as Ctrl-C does, the viewer's process group with us
         raise KeyboardInterrupt
 
     previous = {sig: signal.signal(sig, _terminate) for sig in (signal.SIGTERM, signal.SIGHUP)}
-    try:
+    try:  # from the moment the viewer runs, any interrupt stops it (even one that comes before the wait)
+        print(f"berth review: serving {rrd} with the Rerun web viewer (log {log})")
+        print(f"open {web_url(args.bind, args.port, grpc)}")
+        if args.bind not in ("127.0.0.1", "localhost", "::1"):
+            print(f"berth review: listening on {args.bind}: anyone who reaches this host can read the recording")
+        print("Ctrl-C stops it.", flush=True)
         status = proc.wait()
     except KeyboardInterrupt:
         _stop(proc)

@@ -175,7 +175,14 @@ def test_review_web_serves_on_localhost_and_ctrl_c_stops_it(served):
         if out:  # bound to 127.0.0.1, not 0.0.0.0
             assert f"127.0.0.1:{port} " in out and f"0.0.0.0:{port} " not in out, out
     proc.send_signal(signal.SIGINT)
-    rest = proc.communicate(timeout=15)[0]
+    try:  # ~0.3 s here, idle or under load; a CI run beside other work once took more than 15 s
+        rest = proc.communicate(timeout=60)[0]
+    except subprocess.TimeoutExpired:
+        tree = subprocess.run(["ps", "-o", "pid,ppid,stat,etime,cmd", "--ppid", str(proc.pid), "-p", str(proc.pid)],
+                              capture_output=True, text=True).stdout
+        log = Path(proc.args[4]) / "review-web.log"  # berth.cli review RUN_DIR ...
+        raise AssertionError(f"berth review --web did not stop within 60 s of Ctrl-C:\n{tree}\n"
+                             f"{log.read_text()[-1500:] if log.is_file() else ''}") from None
     assert proc.returncode == 0 and "stopped" in rest
     time.sleep(0.5)
     assert not listening(web) and not listening(grpc)  # the viewer binary went with it
