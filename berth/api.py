@@ -490,7 +490,8 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
         dynamic_obstacles: str | None = None, run_id: str | None = None, out_dir: str | Path | None = None,
         listen: str | None = None, zenoh: ZenohOptions | None = None, fmu_dir: str | Path | None = None,
         timeout_s: float | None = None, stdout: IO | str | Path | None = None,
-        raise_bad_input: bool = True, forward_signals: bool = False) -> RunResult:
+        raise_bad_input: bool = True, forward_signals: bool = False, view: str | None = None,
+        progress: bool | None = None) -> RunResult:
     """Run one scenario and return its ``RunResult``.
 
     scenario: a file or a ``Scenario``. Changes, applied in this order and validated together:
@@ -507,6 +508,11 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
     raise_bad_input: an FMU or map the orchestrator refuses (exit 2) raises ``PlantConfigError`` with its
       message, as the command line reports it; False returns the result (``berth run`` does).
     forward_signals: SIGINT/SIGTERM to this process end the run (as ``berth run``); needs the main thread.
+    view: stream the run to a Rerun viewer while it goes: ``"spawn"`` starts one (``berth run --view``), or a
+      viewer's ``rerun+http://HOST:PORT/proxy`` address (``--view-connect``); the recording file is written as
+      without. Default: the ``BERTH_VIEW`` environment variable, else none.
+    progress: the live progress line (shown only when stdout and stderr are terminals); False is ``--quiet``.
+      Default: the ``BERTH_PROGRESS`` environment variable, else on.
 
     Raises ``ScenarioError`` (bad scenario or override), ``RunSetupError`` (a run directory that is not
     writable or in use by a live run, a run id another orchestrator on the network has, a bad option),
@@ -524,6 +530,17 @@ def run(scenario: Scenario | str | Path, *, plant: Plant | str | Path | None = N
     zenoh = zenoh or ZenohOptions()
     env = dict(os.environ, **{SUPERVISED_ENV: "1"})
     env.setdefault("PYTHONUNBUFFERED", "1")
+    if view is not None:
+        from messages.recording import LIVE_VIEW_ENV, check_viewer_url
+
+        try:
+            env[LIVE_VIEW_ENV] = view if view == "spawn" else check_viewer_url(view)
+        except ValueError as exc:
+            raise RunSetupError(f"view={view!r}: {exc}") from None
+    if progress is not None:
+        from orchestrator.progress import PROGRESS_ENV
+
+        env[PROGRESS_ENV] = "1" if progress else "0"
     env.pop(SECRET_ENV, None)
     secret_written = None
     lock = None

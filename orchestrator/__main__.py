@@ -43,21 +43,6 @@ def _viewer_url(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
-def _live_env(args) -> dict[str, str]:
-    """The orchestrator's environment for ``--view``, ``--view-connect`` and ``--quiet``: ``berth.api.run`` starts it
-    with this process's environment."""
-    from messages.recording import LIVE_VIEW_ENV
-
-    from .progress import PROGRESS_ENV
-
-    env = {}
-    if args.view or args.view_connect:
-        env[LIVE_VIEW_ENV] = args.view_connect or "spawn"
-    if args.quiet:
-        env[PROGRESS_ENV] = "0"
-    return env
-
-
 def build_parser(prog: str = "berth run") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description="Run one co-simulation scenario.")
     p.add_argument("scenario", type=Path, nargs="?",
@@ -121,14 +106,14 @@ def _run(args) -> int:
         build_parser().error("the scenario file is required")
     pace, factor = args.pace if args.pace else (None, None)
     zopts = zenoh_options_from_args(args)
-    os.environ.update(_live_env(args))  # this process ends with the run
     try:
         result = run(args.scenario, plant=args.fmu, method=args.method, max_time_s=args.max_time, pace=pace,
                      realtime_factor=factor, spawn=not args.no_spawn, plant_place=args.plant,
                      dynamic_obstacles=args.dynamic_obstacles, run_id=args.run_id, out_dir=args.out,
                      listen=zopts.listen[0] if zopts.listen else None,
                      zenoh=replace(zopts, listen=zopts.listen[1:]), timeout_s=args.timeout,
-                     raise_bad_input=False, forward_signals=True)
+                     raise_bad_input=False, forward_signals=True,
+                     view=args.view_connect or ("spawn" if args.view else None), progress=False if args.quiet else None)
     except (ScenarioError, RunSetupError, PlantConfigError) as exc:
         print(f"berth run: {exc}", flush=True)
         return EXIT_BAD_INPUT

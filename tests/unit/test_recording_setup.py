@@ -3,6 +3,7 @@ live-view cut of segments, the viewer address check, and what planner.dynamic re
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -140,3 +141,12 @@ def test_no_moving_obstacle_no_prediction_entities():
     rec = FakeRecorder()
     DynamicPolicy(np.array([[1.0, 0], [0, 1], [-1, 0]]), DynamicSettings()).record(rec, 0.0)
     assert rec.logged == []
+
+
+def test_api_run_refuses_a_bad_viewer_address_before_anything_runs(tmp_path):
+    from berth import api
+
+    scenario = Path(__file__).resolve().parents[2] / "scenarios" / "milliampere_station_keeping.toml"
+    with pytest.raises(api.RunSetupError, match=r"view='http://example:9876'.*rerun\+http://HOST:PORT/proxy"):
+        api.run(scenario, view="http://example:9876", out_dir=tmp_path / "run")
+    assert not (tmp_path / "run").exists()
