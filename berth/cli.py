@@ -9,8 +9,10 @@ from __future__ import annotations
 import logging
 import os
 import sys
+from collections.abc import Callable
+from typing import NoReturn
 
-__all__ = ["main", "run_command", "COMMANDS"]
+__all__ = ["main", "run_command", "leave", "COMMANDS"]
 
 COMMANDS = {
     "run": ("orchestrator.__main__", "run one scenario (the orchestrator)"),
@@ -71,6 +73,32 @@ def _flush_all() -> None:
             pass
 
 
+def leave(command: Callable[[], int | None]) -> NoReturn:
+    """Run ``command()`` and end the process with its status through ``os._exit``, after flushing everything
+    buffered: no interpreter teardown (see ``main``). For every process that may have a plant FMU's library
+    mapped: ``berth`` itself, the orchestrator process ``berth.api.run`` starts (``python -m orchestrator``) and the
+    plant participant (``python -m plant``). ``SystemExit`` gives its code, a KeyboardInterrupt 130, any other
+    exception its traceback and 1."""
+    try:
+        status = command()
+        status = int(status or 0)
+    except SystemExit as exc:
+        if exc.code is None or isinstance(exc.code, int):
+            status = int(exc.code or 0)
+        else:
+            print(exc.code, file=sys.stderr)
+            status = 1
+    except KeyboardInterrupt:
+        status = 130
+    except BaseException:
+        import traceback
+
+        traceback.print_exc()
+        status = 1
+    _flush_all()
+    os._exit(status & 0xFF if status >= 0 else 1)
+
+
 def main(argv: list[str] | None = None) -> int:
     """``berth COMMAND [options]``: run the command, flush, and leave with ``os._exit(status)``.
 
@@ -94,17 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     if argv is not None:
         return run_command(list(argv))
-    try:
-        status = run_command(sys.argv[1:])
-    except KeyboardInterrupt:
-        status = 130
-    except BaseException:
-        import traceback
-
-        traceback.print_exc()
-        status = 1
-    _flush_all()
-    os._exit(status & 0xFF if status >= 0 else 1)
+    leave(lambda: run_command(sys.argv[1:]))
 
 
 if __name__ == "__main__":

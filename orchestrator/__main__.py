@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import os
 import signal
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -128,4 +127,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # this process may step a pythonfmu plant: it leaves without interpreter teardown, as `berth` does
+    # (berth.cli.leave). Measured: 1 of 20 in-process pythonfmu runs aborted at exit ("corrupted double-linked
+    # list") after writing its summary, which turned exit 1 into plant_lost
+    from berth.cli import leave
+
+    leave(main)

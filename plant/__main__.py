@@ -30,13 +30,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # leave without interpreter teardown, as `berth` does (berth/cli.py): a pythonfmu plant loaded here must
+    # leave without interpreter teardown, as `berth` does (berth.cli.leave): a pythonfmu plant loaded here must
     # not get the chance to crash at exit after the run's work is done
-    import logging
-    import os
+    from berth.cli import leave
 
-    code = main()
-    logging.shutdown()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(code)
+    leave(main)
