@@ -216,7 +216,8 @@ class PlannerConfig:
     degree: int = 3
     """Legendre collocation degree."""
     solver: str = "ipopt"
-    """ipopt | fatrop"""
+    """ipopt | fatrop | rti (real-time iterations: one or two structured QPs per replan on an RK4 multiple-shooting
+    transcription, the first plan by IPOPT; see planner.ocp.rti)"""
     fallback_solver: str = "none"
     """none | ipopt: a solve the solver (fatrop) fails, or leaves unconverged after 100 iterations, is made again by
     IPOPT from the same guess (see OCPSettings.fallback)."""
@@ -599,7 +600,10 @@ def _validate(sc: Scenario) -> Scenario:
         if port.factor is not None and port.factor == 0:
             raise ScenarioError(f"{src}: vessel.ports.{role}.factor must not be 0 (SI = factor * value + offset)")
     _choice(src, "planner.method", sc.planner.method, METHODS)
-    _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop"))
+    _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop", "rti"))
+    if sc.planner.solver == "rti" and sc.planner.method not in ("direct", "A"):
+        raise ScenarioError(f"{src}: planner.solver = 'rti' is built for methods 'direct' and 'A' (their polygon "
+                            f"OCPs), not {sc.planner.method!r}: set planner.solver = 'ipopt' or 'fatrop' for it")
     _choice(src, "planner.warm_start", sc.planner.warm_start, ("auto", "primal", "primal_dual"))
     _choice(src, "planner.fallback_solver", sc.planner.fallback_solver, ("none", "ipopt"))
     if sc.planner.fallback_solver == "ipopt" and sc.planner.solver == "ipopt":

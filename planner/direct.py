@@ -9,7 +9,8 @@ from .base import PlanOutcome, PlanningMethod
 from .errors import PlannerConfigError
 from .geometry.polygons import as_vertices, clip_convex, halfspaces, is_convex
 from .ocp.models import PlanningModel
-from .ocp.problem import DockingOCP, OCPSettings
+from .ocp.problem import OCPSettings
+from .ocp.rti import docking_ocp
 from .world import World
 
 __all__ = ["DirectMethod", "obstacle_free_convex_set"]
@@ -52,7 +53,7 @@ class DirectMethod(PlanningMethod):
         if not is_convex(harbor):
             raise PlannerConfigError("method 'direct' needs a convex harbor polygon; use method A or B")
         super().__init__(model, settings)
-        self.ocp = DockingOCP(model, settings)
+        self.ocp = docking_ocp(model, settings)
         self.region: np.ndarray | None = None
         self._version = -1
 

@@ -61,6 +61,7 @@ from ..errors import PlannerConfigError
 from ..geometry.polygons import clip_convex, hull_at_pose, points_in_halfspaces, rotation
 from ..ocp.models import PlanningModel
 from ..ocp.problem import DockingOCP, HalfSpaceConstraint, OCPResult, OCPSettings, hold_guess
+from ..ocp.rti import docking_ocp
 from ..world import World
 from .route import PathCost, RegionPlan, active_waypoint, plan_region_path
 
@@ -336,7 +337,7 @@ class MethodA(PlanningMethod):
             st = replace(self.settings, max_halfspaces=rows)
             extra = self.dynamic.pieces(st.ellipse_eps)
             spatial = [HalfSpaceConstraint(rows, st.margin_m), *extra] if extra else None
-            ocp = DockingOCP(self.model, st, spatial=spatial)
+            ocp = docking_ocp(self.model, st, spatial=spatial)
             self._ocps[rows] = ocp
         return ocp
 

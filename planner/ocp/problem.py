@@ -83,7 +83,8 @@ __all__ = [
     "hold_plan",
 ]
 
-SOLVERS = ("ipopt", "fatrop")
+SOLVERS = ("ipopt", "fatrop", "rti")
+QP_SOLVERS = ("hpipm", "osqp", "qpoases", "daqp", "proxqp", "qrqp")
 WARM_STARTS = ("primal", "primal_dual")
 FALLBACKS = ("none", "ipopt")
 SCHEMES = ("legendre", "radau")
@@ -611,9 +612,11 @@ class OCPSettings:
     speed towards the quay leaves the next one no feasible way to stop (measured: Clipper, method B, a replan
     3.6 m off the quay at 3.4 m/s infeasible, the ship ashore 1.2 s later)."""
     solver: str = "ipopt"
-    """'ipopt' (MUMPS, AMD ordering; the default: converges on every case tried, detects infeasibility) or
+    """'ipopt' (MUMPS, AMD ordering; the default: converges on every case tried, detects infeasibility),
     'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried and needs
-    100+ iterations on some milliAmpere ones; see ``benchmarks/bench_ocp.py``)."""
+    100+ iterations on some milliAmpere ones; see ``benchmarks/bench_ocp.py``) or 'rti' (real-time iterations
+    on an RK4 multiple-shooting transcription, ``planner.ocp.rti.RTIDockingOCP``; build it with
+    ``planner.ocp.rti.docking_ocp``)."""
     max_iter: int = 1000
     """Iteration limit. milliAmpere needs ~10-60 iterations; the Northern Clipper 100-370 (nonconvex thrust
     allocation T(alpha) f)."""
@@ -641,7 +644,29 @@ class OCPSettings:
     fallback_after: int = 100
     """The fast solver's iteration limit when a fallback follows (``max_iter`` still limits the fallback)."""
     solver_options: Mapping[str, Any] = field(default_factory=dict)
-    """Extra options for nlpsol, e.g. {'ipopt.print_level': 5}; they override the defaults."""
+    """Extra options for nlpsol, e.g. {'ipopt.print_level': 5}; they override the defaults ('rti': the key 'qp'
+    holds options for the QP solver)."""
+    rk4_steps: int = 2
+    """'rti' only: explicit RK4 steps per shooting interval (``planner.ocp.rti``)."""
+    rti_iterations: int = 2
+    """'rti' only: the most QPs a replan makes; it stops at the first whose step leaves the violation within
+    ``rti_tol``."""
+    rti_tol: float = 1e-2
+    """'rti' only: the largest constraint violation (scaled NLP rows: dynamics gaps in m, m, rad, m/s, m/s,
+    0.1 rad/s; thrust discs relative) a real-time iteration may leave; above it the replan is a failed solve."""
+    rti_qp_solver: str = "hpipm"
+    """'rti' only: casadi's conic plugin for the QPs ('hpipm' uses the OCP's stage structure)."""
+    rti_heading_step: float = 0.2
+    """'rti' only: the largest change of a planned heading one QP may make (rad), a trust region on the one
+    strongly nonlinear state (the rotation R(psi)); inf: none."""
+    rti_rollout: bool = True
+    """'rti' only: the new stages at the end of a shifted plan are rolled out with the thrust off (True) or held
+    at rest at the old plan's last pose (False, as ``shift``)."""
+    rti_convexify: str = "mirror"
+    """'rti' only: how each stage block of the objective's Hessian is made positive semidefinite: 'mirror' (its
+    negative eigenvalues by their magnitude) or 'clip' (by ``rti_hessian_floor``)."""
+    rti_hessian_floor: float = 1e-6
+    """'rti' only: the smallest eigenvalue left in each stage block of the objective's Hessian (convexification)."""
 
     def __post_init__(self):
         object.__setattr__(self, "solver_options", MappingProxyType(dict(self.solver_options)))
@@ -659,6 +684,18 @@ class OCPSettings:
             raise PlannerConfigError(f"OCPSettings.solver must be one of {SOLVERS}, got {self.solver!r}")
         if self.fallback not in FALLBACKS:
             raise PlannerConfigError(f"OCPSettings.fallback must be one of {FALLBACKS}, got {self.fallback!r}")
+        if int(self.rk4_steps) != self.rk4_steps or self.rk4_steps < 1 or int(self.rti_iterations) != \
+                self.rti_iterations or self.rti_iterations < 1:
+            raise PlannerConfigError(f"OCPSettings.rk4_steps and rti_iterations must be integers >= 1, got "
+                                     f"{self.rk4_steps!r} and {self.rti_iterations!r}")
+        if not (self.rti_tol > 0 and self.rti_hessian_floor > 0 and self.rti_heading_step > 0):
+            raise PlannerConfigError(f"OCPSettings.rti_tol and rti_hessian_floor must be > 0, got {self.rti_tol} and "
+                                     f"{self.rti_hessian_floor}")
+        if self.rti_convexify not in ("mirror", "clip"):
+            raise PlannerConfigError(f"OCPSettings.rti_convexify must be 'mirror' or 'clip', got {self.rti_convexify!r}")
+        if self.rti_qp_solver not in QP_SOLVERS:
+            raise PlannerConfigError(f"OCPSettings.rti_qp_solver must be one of {QP_SOLVERS}, got "
+                                     f"{self.rti_qp_solver!r}")
         if self.fallback == "ipopt" and self.solver == "ipopt":
             raise PlannerConfigError("OCPSettings.fallback = 'ipopt' needs another solver first (solver = 'fatrop'); "
                                      "IPOPT after IPOPT would repeat the same solve")
@@ -1011,6 +1048,9 @@ class DockingOCP:
             raise PlannerConfigError(f"model must be a planner.ocp.models.PlanningModel, got {type(model).__name__}")
         self.model = model
         self.settings = settings if settings is not None else OCPSettings()
+        if self.settings.solver == "rti" and type(self) is DockingOCP:
+            raise PlannerConfigError("OCPSettings.solver = 'rti' is the multiple-shooting OCP of planner.ocp.rti: build "
+                                     "it with planner.ocp.rti.docking_ocp(model, settings) or RTIDockingOCP")
         self.objective = objective if objective is not None else default_objective(model)
         if spatial is None:
             spatial = [HalfSpaceConstraint(self.settings.max_halfspaces, self.settings.margin_m)]
