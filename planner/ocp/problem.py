@@ -689,8 +689,8 @@ class OCPSettings:
             raise PlannerConfigError(f"OCPSettings.rk4_steps and rti_iterations must be integers >= 1, got "
                                      f"{self.rk4_steps!r} and {self.rti_iterations!r}")
         if not (self.rti_tol > 0 and self.rti_hessian_floor > 0 and self.rti_heading_step > 0):
-            raise PlannerConfigError(f"OCPSettings.rti_tol and rti_hessian_floor must be > 0, got {self.rti_tol} and "
-                                     f"{self.rti_hessian_floor}")
+            raise PlannerConfigError(f"OCPSettings.rti_tol, rti_hessian_floor and rti_heading_step must be > 0, got "
+                                     f"{self.rti_tol}, {self.rti_hessian_floor} and {self.rti_heading_step}")
         if self.rti_convexify not in ("mirror", "clip"):
             raise PlannerConfigError(f"OCPSettings.rti_convexify must be 'mirror' or 'clip', got {self.rti_convexify!r}")
         if self.rti_qp_solver not in QP_SOLVERS:
