@@ -28,7 +28,7 @@ from the same run. Solve times are the solver calls' wall time as the planner re
 against the rest (IPOPT itself: mostly the MUMPS factorisations).
 
     python -m benchmarks.perf [--repeats R] [--only replans,thesis,clipper,obstacles,lockstep] [--json FILE]
-                              [--replans N] [--variants ipopt,ipopt-pd,fatrop,fatrop-pd,fatrop-pd-ipopt]
+                              [--replans N] [--variants ipopt,ipopt-pd,fatrop,fatrop-pd,fatrop-pd-ipopt,rti]
 
 ``--variants``: the solver set-ups run side by side in sections 1, 3 and 4 (``VARIANTS``: the ``[planner]``
 keys each sets, ``solver``, ``warm_start`` and ``fallback_solver``; default ``ipopt,ipopt-pd``: the set-up
@@ -67,10 +67,14 @@ VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
     "fatrop-pd": ("fatrop primal-dual", {"solver": "fatrop", "warm_start": "primal_dual", "fallback_solver": "none"}),
     "fatrop-pd-ipopt": ("fatrop primal-dual, IPOPT fallback", {"solver": "fatrop", "warm_start": "primal_dual",
                                                                "fallback_solver": "ipopt"}),
+    "rti": ("RTI (HPIPM)", {"solver": "rti", "warm_start": "primal", "fallback_solver": "none"}),
 }
 """Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``,
 ``fallback_solver``). ``ipopt`` is the set-up before issue 15; the default since is ``ipopt-pd`` for method
-direct and ``ipopt`` for A and B (``warm_start = "auto"``)."""
+direct and ``ipopt`` for A and B (``warm_start = "auto"``). ``rti``: real-time iterations
+(``planner.ocp.rti``), methods direct and A only (``VARIANT_METHODS``)."""
+VARIANT_METHODS: dict[str, tuple[str, ...]] = {"rti": ("direct", "A")}
+"""The methods a variant is built for (the others are left out of its rows); unlisted: every method."""
 DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -209,12 +213,15 @@ def _solver_tap() -> Iterator[list[_SolveStats]]:
     """Record every ``DockingOCP.solve`` while it lasts (iterations, solve and evaluation time): the methods
     call their OCPs internally, and IPOPT's statistics are per call."""
     from planner.ocp.problem import DockingOCP
+    from planner.ocp.rti import RTIDockingOCP
 
     sink: list[_SolveStats] = []
-    original = DockingOCP.solve
+    originals = {cls: cls.solve for cls in (DockingOCP, RTIDockingOCP)}
 
-    def solve(self, *args, **kwargs):
-        res = original(self, *args, **kwargs)
+    def tap(original):
+        return lambda self, *args, **kwargs: record(self, original(self, *args, **kwargs))
+
+    def record(self, res):
         solver = getattr(self, "_last_solver", getattr(self, "_solver", None))  # the instance that ran
         try:
             ev = _eval_seconds(solver.stats()) if solver is not None else None
@@ -225,11 +232,13 @@ def _solver_tap() -> Iterator[list[_SolveStats]]:
                                 size))
         return res
 
-    DockingOCP.solve = solve
+    for cls, original in originals.items():
+        cls.solve = tap(original)
     try:
         yield sink
     finally:
-        DockingOCP.solve = original
+        for cls, original in originals.items():
+            cls.solve = original
 
 
 def _drain(sink: list[_SolveStats]) -> _SolveStats:
@@ -261,6 +270,10 @@ def _start_state(sc, model) -> np.ndarray:
 def _with_method(sc, method: str, variant: str | None = None):
     keys = VARIANTS[variant][1] if variant is not None else {}
     return dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, method=method, **keys))
+
+
+def _applies(method: str, variant: str) -> bool:
+    return method in VARIANT_METHODS.get(variant, (method,))
 
 
 def _case_label(method: str, variant: str) -> str:
@@ -474,8 +487,8 @@ class ReplanBench:
         if thesis and "direct" not in names:
             names.insert(0, "direct")
         self.cases = [_ReplanCase(_case_label(m, v), _with_method(sc, m, v), n) for m in names for v in variants
-                      if m in methods or v == variants[0]]
-        self.show = [_case_label(m, v) for m in methods for v in variants]
+                      if (m in methods or v == variants[0]) and _applies(m, v)]
+        self.show = [_case_label(m, v) for m in methods for v in variants if _applies(m, v)]
         self.thesis = _ThesisCase(self.cases[0]) if thesis else None
 
     def repeat(self, r: int) -> None:
@@ -560,7 +573,8 @@ class ClipperBench:
         self.model = planning_model(self.sc.vessel.model)
         self.world = _world(self.sc)
         self.variants = list(variants)
-        self.runs: dict[tuple[str, str], list[dict[str, Any]]] = {(m, v): [] for m in ("A", "B") for v in variants}
+        self.runs: dict[tuple[str, str], list[dict[str, Any]]] = {(m, v): [] for m in ("A", "B") for v in variants
+                                                                  if _applies(m, v)}
 
     def _plan(self, name: str, variant: str, sink) -> dict[str, Any]:
         from planner.registry import make_method
@@ -640,7 +654,7 @@ class ObstacleBench:
         self.count = count
         self.obstacles = place_obstacles(sc, count)
         self.cases = []
-        for v in variants:
+        for v in (v for v in variants if _applies("B", v)):
             b = _with_method(sc, "B", v)
             self.cases += [_ReplanCase(f"{_case_label('B', v)}, no obstacle", dataclasses.replace(b, obstacles=()), n),
                            _ReplanCase(f"{_case_label('B', v)}, {count} obstacles",

@@ -651,6 +651,11 @@ class OCPSettings:
     rti_iterations: int = 2
     """'rti' only: the most QPs a replan makes; it stops at the first whose step leaves the violation within
     ``rti_tol``."""
+    rti_first_iterations: int = 10
+    """'rti' only: a plan with no previous plan of this OCP (the first, a new leg of method A) first tries this many
+    full-step SQP iterations from its guess and takes them once the objective settles; else (or with 0) IPOPT
+    solves the shooting NLP. Measured (milliAmpere, N = 60): the obstacles closed-loop harbor settles in 5 QPs,
+    56 ms against IPOPT's 639 ms; the open harbor does not (its violation stays at 3.5e-2) and pays ~70 ms more."""
     rti_tol: float = 1e-2
     """'rti' only: the largest constraint violation (scaled NLP rows: dynamics gaps in m, m, rad, m/s, m/s,
     0.1 rad/s; thrust discs relative) a real-time iteration may leave; above it the replan is a failed solve."""
@@ -665,7 +670,7 @@ class OCPSettings:
     rti_convexify: str = "mirror"
     """'rti' only: how each stage block of the objective's Hessian is made positive semidefinite: 'mirror' (its
     negative eigenvalues by their magnitude) or 'clip' (by ``rti_hessian_floor``)."""
-    rti_hessian_floor: float = 1e-6
+    rti_hessian_floor: float = 1.0
     """'rti' only: the smallest eigenvalue left in each stage block of the objective's Hessian (convexification)."""
 
     def __post_init__(self):
@@ -685,9 +690,11 @@ class OCPSettings:
         if self.fallback not in FALLBACKS:
             raise PlannerConfigError(f"OCPSettings.fallback must be one of {FALLBACKS}, got {self.fallback!r}")
         if int(self.rk4_steps) != self.rk4_steps or self.rk4_steps < 1 or int(self.rti_iterations) != \
-                self.rti_iterations or self.rti_iterations < 1:
-            raise PlannerConfigError(f"OCPSettings.rk4_steps and rti_iterations must be integers >= 1, got "
-                                     f"{self.rk4_steps!r} and {self.rti_iterations!r}")
+                self.rti_iterations or self.rti_iterations < 1 or int(self.rti_first_iterations) != \
+                self.rti_first_iterations or self.rti_first_iterations < 0:
+            raise PlannerConfigError(f"OCPSettings.rk4_steps and rti_iterations must be integers >= 1 and "
+                                     f"rti_first_iterations >= 0, got {self.rk4_steps!r}, {self.rti_iterations!r} and "
+                                     f"{self.rti_first_iterations!r}")
         if not (self.rti_tol > 0 and self.rti_hessian_floor > 0 and self.rti_heading_step > 0):
             raise PlannerConfigError(f"OCPSettings.rti_tol, rti_hessian_floor and rti_heading_step must be > 0, got "
                                      f"{self.rti_tol}, {self.rti_hessian_floor} and {self.rti_heading_step}")

@@ -366,7 +366,8 @@ class RTIDockingOCP(DockingOCP):
         z0, lam, from_plan = self._start(warm_start, x0, goal, data)
         z0 = np.clip(z0, lbw, ubw)
         if not from_plan:
-            return self._ipopt(z0, p, lbw, ubw, goal, t0, warm="cold")
+            return self._first(z0, p, lbw, ubw, goal, t0, warm_start)
+        self._last_solver = self._qp  # its statistics (the QP solver's) for whoever asks after the solve
         t_start = time.perf_counter()
         z, lam_x, lam_g = z0, *(lam if lam is not None else (None, None))
         ok, status, it, viol = False, "", 0, math.inf
@@ -390,6 +391,34 @@ class RTIDockingOCP(DockingOCP):
                                        solve_time_s=elapsed + fb.solve_time_s, iterations=it + fb.iterations,
                                        solver="rti, then ipopt")
         return res
+
+    def _first(self, z0, p, lbw, ubw, goal, t0, warm_start) -> OCPResult:
+        """A plan with no previous plan of this OCP to continue: up to ``rti_first_iterations`` full-step SQP
+        iterations from the guess, taken when the objective has settled (relative change < 1e-4) with the violation
+        within ``rti_tol``; otherwise IPOPT from the same guess, to convergence (both times counted)."""
+        st = self.settings
+        warm = "primal" if isinstance(warm_start, OCPResult) or getattr(warm_start, "source", None) is not None \
+            else "cold"
+        t_start = time.perf_counter()
+        z, lam_x, lam_g, f_prev, it = z0, None, None, math.inf, 0
+        status = "no SQP iterations (rti_first_iterations = 0)"
+        self._last_solver = self._qp
+        for it in range(1, st.rti_first_iterations + 1):
+            z, lam_x, lam_g, ok, status = self._qp_step(z, p, lbw, ubw, lam_x, lam_g)
+            if not ok:
+                break
+            f = float(self._J(z, p))
+            viol = self._violation(np.array(self._g(z, p)).ravel())
+            if viol <= st.rti_tol and abs(f - f_prev) <= 1e-4 * max(1.0, abs(f)):
+                res = self._result(z, f, True, "SQP_Converged", {"iter_count": it}, time.perf_counter() - t_start,
+                                   goal, t0)
+                return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
+            f_prev = f
+            status = f"SQP unsettled after {it} QPs (violation {viol:.2g})"
+        spent = time.perf_counter() - t_start
+        res = self._ipopt(z0, p, lbw, ubw, goal, t0, warm=warm)
+        return dataclasses.replace(res, solve_time_s=spent + res.solve_time_s, iterations=it + res.iterations,
+                                   status=f"{res.status} (after {status})" if st.rti_first_iterations else res.status)
 
     def iterate(self, x0, goal, polygon=None, warm_start=None, *, iterations: int = 50, tol: float = 1e-8,
                 t0: float = 0.0, spatial: Mapping | None = None) -> OCPResult:

@@ -46,10 +46,27 @@ def ocp(problem):
 
 @pytest.fixture(scope="module")
 def first(problem, ocp):
+    """IPOPT's optimum of the first plan (the shooting NLP from the line guess)."""
     _, _, x0, dock, region = problem
-    res = ocp.solve(x0, dock, polygon=region)
+    res = ocp.solve_ipopt(x0, dock, polygon=region)
     assert res.success and res.warm == "cold" and res.solver == "ipopt (shooting)"
     return res
+
+
+def test_the_first_plan_is_sqp_when_it_settles_and_ipopt_otherwise(problem, ocp, first):
+    """A plan with no previous plan: full-step SQP from the line guess, taken once the objective settles (measured:
+    10 QPs, 2.8e-4 above IPOPT's optimum, 103 ms of CPU against IPOPT's 252 ms); with rti_first_iterations = 0, or
+    when it does not settle within them, IPOPT's optimum."""
+    model, base, x0, dock, region = problem
+    res = ocp.solve(x0, dock, polygon=region)
+    assert res.success and res.status == "SQP_Converged" and res.warm == "cold", res.status
+    assert res.iterations <= base.rti_first_iterations
+    assert _violation(ocp, res, region) <= base.rti_tol
+    assert 0 <= res.objective - first.objective <= 1e-3 * first.objective + 1e-6
+    few = docking_ocp(model, dataclasses.replace(base, rti_first_iterations=2))
+    res = few.solve(x0, dock, polygon=region)
+    assert res.success and res.solver == "ipopt (shooting)" and "after SQP unsettled after 2 QPs" in res.status
+    assert res.objective == pytest.approx(first.objective, rel=1e-6)
 
 
 def _violation(ocp, res, region):
