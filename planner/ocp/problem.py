@@ -654,8 +654,9 @@ class OCPSettings:
     rti_first_iterations: int = 10
     """'rti' only: a plan with no previous plan of this OCP (the first, a new leg of method A) first tries this many
     full-step SQP iterations from its guess and takes them once the objective settles; else (or with 0) IPOPT
-    solves the shooting NLP. Measured (milliAmpere, N = 60): the obstacles closed-loop harbor settles in 5 QPs,
-    56 ms against IPOPT's 639 ms; the open harbor does not (its violation stays at 3.5e-2) and pays ~70 ms more."""
+    solves the shooting NLP. Measured (milliAmpere, N = 60, CPU): the open harbor's first plan settles in 10 QPs,
+    103 ms against IPOPT's 252 ms (objective 2.8e-4 above IPOPT's), the obstacles harbor's in 6, 80-125 ms against
+    639 ms."""
     rti_tol: float = 1e-2
     """'rti' only: the largest constraint violation (scaled NLP rows: dynamics gaps in m, m, rad, m/s, m/s,
     0.1 rad/s; thrust discs relative) a real-time iteration may leave; above it the replan is a failed solve."""
@@ -663,7 +664,8 @@ class OCPSettings:
     """'rti' only: casadi's conic plugin for the QPs ('hpipm' uses the OCP's stage structure)."""
     rti_heading_step: float = 0.2
     """'rti' only: the largest change of a planned heading one QP may make (rad), a trust region on the one
-    strongly nonlinear state (the rotation R(psi)); inf: none."""
+    strongly nonlinear state (the rotation R(psi)); inf: none. Measured, open harbor closed loop: without it 11 of 22
+    replans left violations of 0.03-0.3 after two QPs (failed solves); with 0.2 none."""
     rti_rollout: bool = True
     """'rti' only: the new stages at the end of a shifted plan are rolled out with the thrust off (True) or held
     at rest at the old plan's last pose (False, as ``shift``)."""
@@ -671,7 +673,10 @@ class OCPSettings:
     """'rti' only: how each stage block of the objective's Hessian is made positive semidefinite: 'mirror' (its
     negative eigenvalues by their magnitude) or 'clip' (by ``rti_hessian_floor``)."""
     rti_hessian_floor: float = 1.0
-    """'rti' only: the smallest eigenvalue left in each stage block of the objective's Hessian (convexification)."""
+    """'rti' only: the smallest eigenvalue left in each stage block of the objective's Hessian (scaled variables): a
+    proximal term that damps the steps in the objective's flat directions (the pseudo-Huber cost far from the goal).
+    Measured: at 1e-6 a full-step SQP from the open harbor's line guess cycles (violation 3.5e-2 after 12 QPs); at 1
+    it settles in 10; at 10 it is slower."""
 
     def __post_init__(self):
         object.__setattr__(self, "solver_options", MappingProxyType(dict(self.solver_options)))

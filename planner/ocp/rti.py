@@ -1,35 +1,49 @@
 """Real-time iterations (SQP-RTI, in the style of acados) on an RK4 multiple-shooting transcription of the docking OCP.
 
-``RTIDockingOCP(model, settings)`` (``OCPSettings.solver = "rti"``, scenario key ``[planner] solver = "rti"``) plans
-the same problem as ``DockingOCP``: the same planning model, objective, spatial pieces (hull vertices in the
-polygon with slack, ellipses) and parameters, but transcribed by multiple shooting: the states x_k at the N + 1
-interval boundaries and the piecewise-constant controls u_k are the variables, and x_{k+1} = F(x_k, u_k) is
-``OCPSettings.rk4_steps`` steps of explicit RK4 over the interval h = T/N. The running cost is h l(x_k, u_k) at the
-interval starts plus h l(x_N, 0) at the end (a rectangle rule on the shooting grid), the slack cost h k_s s_k.
+``RTIDockingOCP(model, settings)`` (``OCPSettings.solver = "rti"``, scenario key ``[planner] solver = "rti"``, methods
+direct and A) plans the same problem as ``DockingOCP``: the same planning model, objective, spatial pieces (hull
+vertices in the polygon with slack; ellipse pieces are accepted but untested) and parameters, but transcribed by
+multiple shooting: the states x_k at the N + 1 interval boundaries and the piecewise-constant controls u_k are the
+variables, and x_{k+1} = F(x_k, u_k) is ``OCPSettings.rk4_steps`` (2) steps of explicit RK4 over h = T/N. The running
+cost is h l(x_k, u_k) at the interval starts plus h l(x_N, 0) at the end (a rectangle rule on the shooting grid),
+the slack cost h k_s s_k. Its optimum is not the collocation NLP's (milliAmpere open harbor, first plan: objective
+48 503 against 47 796, the boundary states within 9 mm), but the plans dock alike (below).
+
+The QP, at an iterate z: min 1/2 dz' H dz + grad J' dz subject to the rows and bounds linearised at z. H is CONVEX:
+the objective's Hessian alone, without the constraints' curvature (dynamics, thrust discs, hull rotation), each
+stage's block made positive definite (``rti_convexify``: negative eigenvalues mirrored, then every eigenvalue at
+least ``rti_hessian_floor`` = 1, a proximal term); the heading penalty 3.2.28 and the Clipper's rank penalty 3.2.31
+are not convex. So the QP is convex whatever the iterate, and HPIPM never sees the indefinite Hessian that made
+casadi's SQP creep and qrqp report an unbounded QP on the collocation NLP (issue 15, round 1). Each QP also moves
+no planned heading by more than ``rti_heading_step`` = 0.2 rad (a trust region on the one strongly nonlinear state,
+the rotation R(psi)). Both were measured: without the trust region closed-loop replans on the open harbor left
+violations of 0.03-0.3 after two QPs (11 of 22 failed); with the floor at 1e-6 a full-step SQP from the line guess
+cycled (violation 3.5e-2 after 12 QPs), at 1 it settles. HPIPM's stage layout (round 1's): stage k's variables are
+[x_k, u_k, s_k], the hull rows of the last node are written through F(x_{N-1}, u_{N-1}) in stage N-1 with s_N one of
+its controls, since HPIPM has no controls at stage N.
 
 How a plan is made:
 
-- **The first plan** (no previous plan of this OCP to start from) is IPOPT on this shooting NLP from the OCP's guess,
-  iterated to convergence: that is the point the real-time iterations then follow.
-- **A replan** from ``shift(previous, dt)`` makes one structured QP (``OCPSettings.rti_iterations``, default 1, is
-  the most it makes) at the shifted plan, with the measured state as x_0's bounds (the initial value embedding),
-  and takes its full step. The QP's Hessian is CONVEX: the objective's Hessian alone, without the constraints'
-  curvature (dynamics, thrust discs, hull rotation), and each stage's block projected onto the positive
-  semidefinite cone (eigenvalues clipped at ``rti_hessian_floor``; the heading penalty 3.2.28 and the Clipper's
-  rank penalty 3.2.31 are not convex), so the QP is convex whatever the iterate and HPIPM never sees the
-  indefinite Hessian that made casadi's SQP creep and qrqp report an unbounded QP on the collocation NLP (issue 15,
-  round 1). Round 1's stage layout holds: stage k's variables are [x_k, u_k, s_k], and the hull rows of the last
-  node are written through F(x_{N-1}, u_{N-1}) in stage N-1 with s_N as one of its controls, since HPIPM has no
-  controls at stage N.
+- **A replan** from ``shift(previous, dt)`` of this OCP's own plan makes one QP at the shifted plan (a second if the
+  first leaves the violation above ``rti_tol``; ``rti_iterations`` = 2 at most), with the measured state as x_0's
+  bounds (the initial value embedding), and takes its full step. The shifted plan's new end stages are rolled out
+  with the thrust off, so the start is dynamically consistent; the QP's multipliers are shifted with it.
+- **A first plan** (no plan of this OCP to continue: the first, or a new leg of method A) runs up to
+  ``rti_first_iterations`` = 10 such SQP iterations from its guess and is taken once the objective settles
+  (relative change < 1e-4) within ``rti_tol``; else IPOPT solves the shooting NLP from the same guess.
 - **Failing safe**: a QP the solver does not solve, or a step that leaves the NLP's constraint violation (dynamics
   gaps, thrust discs, spatial rows with their slack; scaled units) above ``rti_tol``, is a failed solve
   (``success=False``, the status says which), exactly as a failed IPOPT solve, so the planner keeps its last
   feasible plan or holds. ``OCPSettings.fallback = "ipopt"`` instead re-solves such a replan by IPOPT on the same
   shooting NLP from the same guess.
 
-``iterate(..., iterations=k)`` runs k full-step SQP iterations with this Hessian: with a convex Hessian that
-ignores the constraints' curvature SQP converges linearly to the NLP's KKT point, which is how the tests check
-that the real-time iterations aim at IPOPT's optimum.
+``iterate(..., iterations=k)`` runs k full-step SQP iterations with this Hessian: with a convex Hessian that ignores
+the constraints' curvature SQP converges linearly to the NLP's KKT point, which is how the tests check that the
+real-time iterations aim at IPOPT's optimum (``solve_ipopt``).
+
+Measured (milliAmpere, N = 60, 667 variables, 1440 rows; one QP ~10 ms of CPU: the QP data 2.1 ms, the Hessian's
+projection 1.5 ms, HPIPM 4 ms in ~8 iterations): see ``benchmarks.perf --variants ipopt-pd,rti``. Functions are
+casadi SX, not compiled: evaluations are ~a third of a QP.
 """
 from __future__ import annotations
 
@@ -313,7 +327,8 @@ class RTIDockingOCP(DockingOCP):
         return x0, goal, data, p, lbw, ubw
 
     def _start(self, warm_start, x0, goal, data):
-        """The primal start (scaled), the duals to warm-start the QP with, and whether it continues a plan."""
+        """The primal start (scaled), the duals to warm-start the QP with, and whether it continues a plan of this OCP
+        shifted by whole intervals (else it is a first plan: method A starts each leg from its guess)."""
         m, N = self.model, self.settings.intervals
         if warm_start is None:
             hs = polygon_halfspaces(data["polygon"]) if "polygon" in data else None
@@ -328,23 +343,24 @@ class RTIDockingOCP(DockingOCP):
         z[self._ix] = gx / m.x_scale
         z[self._iu] = gu / m.u_scale
         lam = None
-        if mine:
-            shift_s = 0.0 if isinstance(warm_start, OCPResult) else float(getattr(warm_start, "shift_s", 0.0))
-            steps = shift_s / self.h
-            k = int(round(steps))
-            if abs(steps - k) <= 1e-6 and 0 <= k < N:
-                z[self._islack[1: N + 1 - k]] = src.w[self._islack[1 + k:]]
-                lam = self._shift_duals(src, k)
-                # The k new stages at the end: rolled out from the old plan's end with the thrust off, so the start
-                # is dynamically consistent there (``shift`` holds the last pose at rest, a gap of the end speed).
-                # Measured, direct open harbor: without it 11 of 22 closed-loop replans left a violation > 1e-2.
-                xk = src.x[-1]
-                zero = np.zeros(m.nu)
-                for j in range(N - k, N if self.settings.rti_rollout else N - k):
-                    z[self._iu[j]] = 0.0
-                    xk = np.array(self._F(xk, zero)).ravel()
-                    z[self._ix[j + 1]] = xk / m.x_scale
-        return z, lam, mine
+        if not mine:
+            return z, lam, False
+        shift_s = 0.0 if isinstance(warm_start, OCPResult) else float(getattr(warm_start, "shift_s", 0.0))
+        steps = shift_s / self.h
+        k = int(round(steps))
+        if abs(steps - k) <= 1e-6 and 0 <= k < N:
+            z[self._islack[1: N + 1 - k]] = src.w[self._islack[1 + k:]]
+            lam = self._shift_duals(src, k)
+            # The k new stages at the end: rolled out from the old plan's end with the thrust off, so the start is
+            # dynamically consistent there (``shift`` holds the last pose at rest: a gap of the end speed). With the
+            # heading trust region, measured alike on the open harbor's replans (violations 1e-3 to 6e-3 either way).
+            xk = src.x[-1]
+            zero = np.zeros(m.nu)
+            for j in range(N - k, N if self.settings.rti_rollout else N - k):
+                z[self._iu[j]] = 0.0
+                xk = np.array(self._F(xk, zero)).ravel()
+                z[self._ix[j + 1]] = xk / m.x_scale
+        return z, lam, lam is not None
 
     def _shift_duals(self, src: OCPResult, k: int):
         """The previous plan's multipliers moved k stages earlier (zero for the k new stages at the end)."""
@@ -359,14 +375,19 @@ class RTIDockingOCP(DockingOCP):
 
     def solve(self, x0, goal, polygon=None, ellipses=None, warm_start: OCPResult | InitialGuess | None = None,
               *, weights=None, t0: float = 0.0, spatial: Mapping | None = None) -> OCPResult:
-        """As ``DockingOCP.solve``: a plan from a previous plan of this OCP is a real-time iteration (one QP), any
-        other start is IPOPT on the shooting NLP to convergence."""
+        """As ``DockingOCP.solve``: a replan from this OCP's plan shifted by whole intervals is a real-time iteration
+        (one or two QPs; failing, a failed solve); any other start is a first plan (SQP until it settles, else
+        IPOPT)."""
         st = self.settings
         x0, goal, data, p, lbw, ubw = self._problem(x0, goal, polygon, ellipses, weights, spatial)
         z0, lam, from_plan = self._start(warm_start, x0, goal, data)
         z0 = np.clip(z0, lbw, ubw)
         if not from_plan:
             return self._first(z0, p, lbw, ubw, goal, t0, warm_start)
+        return self._rti(z0, lam, p, lbw, ubw, goal, t0)
+
+    def _rti(self, z0, lam, p, lbw, ubw, goal, t0) -> OCPResult:
+        st = self.settings
         self._last_solver = self._qp  # its statistics (the QP solver's) for whoever asks after the solve
         t_start = time.perf_counter()
         z, lam_x, lam_g = z0, *(lam if lam is not None else (None, None))

@@ -113,6 +113,15 @@ def test_one_real_time_iteration_from_a_shifted_plan_stays_feasible(problem, ocp
           f"{(res.objective - ref.objective) / ref.objective:.2e}")
 
 
+def test_a_shift_by_a_fraction_of_an_interval_makes_a_first_plan(problem, ocp, first):
+    """The shifted plan's nodes fall between the old ones (its tail is not rolled out, its duals belong elsewhere):
+    the replan is a first plan (SQP until it settles), not one real-time iteration."""
+    _, base, _, dock, region = problem
+    res = ocp.solve(first.sample(3.0)[0], dock, polygon=region, warm_start=shift(first, 3.0), t0=3.0)
+    assert res.success and res.status == "SQP_Converged" and res.warm == "primal"
+    assert _violation(ocp, res, region) <= base.rti_tol
+
+
 def test_a_failed_qp_or_step_is_a_failed_solve(problem, ocp, first):
     """Hard walls and a polygon 40 m behind the stern, unreachable within the horizon's first intervals: the QP
     fails and the replan says so (the methods then keep the last plan or hold); with a tolerance no step can meet,
@@ -195,4 +204,22 @@ def test_lockstep_docking_with_real_time_iterations(berth_run):
     s = r.summary
     assert s["docked"] and s["min_clearance_m"] >= 0.2
     assert s["planner"]["failures"] == 0 and s["planner"]["solves"] >= 3
+    assert "rti" in s["planner"]["solver"]
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_lockstep_docking_of_method_a_with_real_time_iterations(berth_run):
+    """Method A's legs through the obstacles harbor, each leg's first plan by SQP (or IPOPT), its replans real-time
+    iterations: it docks (measured: 245.8 s against IPOPT's 245.5 s, clearance 0.308 m both)."""
+    from berth.testing import assert_docked, assert_no_collision
+
+    r = berth_run(ROOT / "scenarios" / "milliampere_obstacles_closed_loop.toml",
+                  overrides={"planner": {"method": "A", "solver": "rti"}})
+    assert r.exit_code == 0, r.failure
+    assert_no_collision(r)
+    assert_docked(r, position_m=0.5, heading_deg=5)
+    s = r.summary
+    assert s["docked"] and s["min_clearance_m"] >= 0.2
+    assert s["planner"]["failures"] == 0 and s["planner"]["switches"] >= 1
     assert "rti" in s["planner"]["solver"]
