@@ -663,9 +663,12 @@ class OCPSettings:
     rti_qp_solver: str = "hpipm"
     """'rti' only: casadi's conic plugin for the QPs ('hpipm' uses the OCP's stage structure)."""
     rti_heading_step: float = 0.2
-    """'rti' only: the largest change of a planned heading one QP may make (rad), a trust region on the one
-    strongly nonlinear state (the rotation R(psi)); inf: none. Measured, open harbor closed loop: without it 11 of 22
-    replans left violations of 0.03-0.3 after two QPs (failed solves); with 0.2 none."""
+    """'rti' only: the largest change of a planned angle (the heading; the Clipper's azimuth angles too) one QP may
+    make (rad), a trust region on the strongly nonlinear states (the rotation R(psi), T(alpha) f); inf: none.
+    Measured, milliAmpere open harbor closed loop: without it 11 of 22 replans left violations of 0.03-0.3 after two
+    QPs (failed solves); with 0.2 none. Clipper open harbor (direct, 50 s between replans): with the heading only, 3
+    of 5 replans refused (violations up to 7.2), with the azimuths too 2 of 5 (0.024, 0.056; a third QP does not
+    lower them)."""
     rti_rollout: bool = True
     """'rti' only: the new stages at the end of a shifted plan are rolled out with the thrust off (True) or held
     at rest at the old plan's last pose (False, as ``shift``)."""

@@ -102,6 +102,8 @@ class RTIDockingOCP(DockingOCP):
         xs, us = ca.DM(m.x_scale), ca.DM(m.u_scale)
         ns = len(self.spatial)
         self._F = F = rk4(m, h, st.rk4_steps)
+        # The angles the trust region limits: the heading, and the Clipper's azimuth angles (T(alpha) f)
+        self._angles = [i for i, n in enumerate(m.state_names) if n == "psi" or n.startswith("alpha")]
         self._F_half = rk4(m, h / 2, max(1, st.rk4_steps // 2))
 
         goal = ca.SX.sym("goal", 3)
@@ -283,8 +285,8 @@ class RTIDockingOCP(DockingOCP):
         lo, hi = lbw - z, ubw - z
         trust = self.settings.rti_heading_step
         if math.isfinite(trust):
-            ipsi = self._ix[1:, 2]
-            lo[ipsi], hi[ipsi] = np.maximum(lo[ipsi], -trust), np.minimum(hi[ipsi], trust)
+            ia = self._ix[1:, self._angles].ravel()
+            lo[ia], hi[ia] = np.maximum(lo[ia], -trust), np.minimum(hi[ia], trust)
         args = {"h": H, "g": grad, "a": A, "lba": self._lbg - gv, "uba": self._ubg - gv, "lbx": lo, "ubx": hi}
         if lam_x is not None and lam_g is not None:
             args["lam_x0"], args["lam_a0"] = lam_x, lam_g
