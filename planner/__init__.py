@@ -17,6 +17,7 @@ Layout, one place per thing (a file named after what it holds)::
     ocp/models.py               the planning models (CasADi): milliAmpere, Northern Clipper
     ocp/problem.py              DockingOCP, OCPSettings, objectives, spatial constraints, guesses, shift, hold_plan
     ocp/hull_points.py          ellipse constraints on the hull vertices plus points on the hull edges
+    ocp/rti.py                  real-time iterations on RK4 multiple shooting (RTIDockingOCP, docking_ocp)
     method_a/decomposition.py   method A: the tangential decomposition into convex regions (thesis 3.2.3)
     method_a/route.py           method A: region graph, A* route, waypoints, the switching rule (3.2.5, 3.2.7)
     method_a/method.py          method A as a planning method: the switched OCP (MethodA, 3.2.33)
