@@ -504,19 +504,27 @@ class MethodB(PlanningMethod):
         ocp = self._get_ocp(n_rows, len(active))
         weights = self._slack_weights(ocp, x0, dock)
         moving = self.dynamic.spatial(t, x0, world, t + ocp.times, self.previous) or None
-        res = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(), warm_start=warm, weights=weights,
-                        t0=t, spatial=moving)
-        spent, iters, repairs = res.solve_time_s, res.iterations, 0
-        if not res.success and (kind == "roadmap" or (moving and moving.get("moving_ellipses"))):
-            # the straight-line guess (or, with predicted moving obstacles, the shifted plan) crosses what the
-            # constraints forbid (IPOPT: "infeasible"): start again at rest where the vessel is, which every
-            # ellipse that does not hold the vessel admits
-            again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(),
-                              warm_start=self._hold_guess(t, x0, dock), weights=weights, t0=t, spatial=moving)
-            spent, iters = spent + again.solve_time_s, iters + max(again.iterations, 0)
-            info["guess_failed"] = f"{kind}: {res.status}"
-            kind, res = "hold", replace(again, solve_time_s=spent, iterations=iters)
-            info["guess"] = kind
+        guess_kind, spent, iters = kind, 0.0, 0
+
+        def solve_from_guess():
+            """The solve from the guess, and from rest where the vessel is if the guess fails: (result, kind)."""
+            nonlocal spent, iters
+            res = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(), warm_start=warm, weights=weights,
+                            t0=t, spatial=moving)
+            spent, iters = spent + res.solve_time_s, iters + max(res.iterations, 0)
+            if not res.success and (guess_kind == "roadmap" or (moving and moving.get("moving_ellipses"))):
+                # the straight-line guess (or, with predicted moving obstacles, the shifted plan) crosses what the
+                # constraints forbid (IPOPT: "infeasible"): start again at rest where the vessel is, which every
+                # ellipse that does not hold the vessel admits
+                again = ocp.solve(x0, dock, polygon=self.s_set, ellipses=subset(),
+                                  warm_start=self._hold_guess(t, x0, dock), weights=weights, t0=t, spatial=moving)
+                spent, iters = spent + again.solve_time_s, iters + max(again.iterations, 0)
+                info["guess_failed"] = f"{guess_kind}: {res.status}"
+                info["guess"] = "hold"
+                return replace(again, solve_time_s=spent, iterations=iters), "hold"
+            return res, guess_kind
+
+        res, kind = solve_from_guess()
         # the ellipses left out that the plan enters: into the solve, and solve again from the plan
         added = 0
         while res.success and self.opts.active_ellipses:
@@ -530,7 +538,20 @@ class MethodB(PlanningMethod):
                               t0=t, spatial=moving)
             spent, iters = spent + again.solve_time_s, iters + max(again.iterations, 0)
             res = replace(again, solve_time_s=spent, iterations=iters)
+        if not res.success and len(active) < len(ellipses):
+            # with part of the ellipses the solve failed: solve as without the pruning, every ellipse from the
+            # same guess. IPOPT's infeasibility is local: measured on a cluttered seeded harbor (milliAmpere,
+            # cluttered 7), B with the 5 ellipses near the road map's guess was "infeasible" at every plan and the
+            # vessel never left the start, where with all 18 the same guess solved in 33 iterations (docked at
+            # 203.9 s)
+            info["subset_failed"] = f"{len(active)} of {len(ellipses)} ellipses: {res.status}"
+            info.pop("guess_failed", None)
+            info["guess"] = guess_kind
+            active = set(range(len(ellipses)))
+            ocp = self._get_ocp(n_rows, len(active))
+            res, kind = solve_from_guess()
         # repair: grow the ellipses the plan dips into between the constrained instants and solve again
+        repairs = 0
         index = {ob.id: i for i, ob in enumerate(statics)}
         while res.success and repairs < self.opts.max_repairs:
             dips = self._dips(res, statics, self._shrunk)
@@ -548,7 +569,7 @@ class MethodB(PlanningMethod):
                 warnings.append(f"repair solve failed ({again.status}); kept the plan that dips between samples")
                 break
             res = again
-        if repairs or "guess_failed" in info:
+        if repairs or "guess_failed" in info or "subset_failed" in info:
             res = replace(res, solve_time_s=spent, iterations=iters)
             if res.success and self._dips(res, statics, self._shrunk):
                 warnings.append("the plan still dips into a clearance ellipse between the constrained instants")

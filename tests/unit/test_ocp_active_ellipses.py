@@ -104,3 +104,26 @@ def test_obstacles_far_off_the_route_stay_out_of_the_ocp(ma):
 def test_near_level_is_checked():
     with pytest.raises(PlannerConfigError, match="near_level"):
         MethodBSettings(near_level=1.0)
+
+
+@pytest.mark.slow
+def test_a_solve_that_fails_with_part_of_the_ellipses_is_made_again_with_all_of_them(ma):
+    """The seeded cluttered harbor 7 (``berth bench``, milliAmpere): with the 5 ellipses near the road map's guess
+    IPOPT finds the first plan "infeasible" (then from rest too), where with all 18 the same guess solves (before
+    the fallback, B never left the start there and ran into the time limit; with every ellipse it docked at
+    203.9 s). The fallback makes that plan with every ellipse."""
+    from berth.api import resolve
+    from berth.bench import generate, scenario
+    from planner.registry import make_method
+
+    sc = resolve(scenario(generate("milliampere", "cluttered", 7)), method="B")
+    mb = make_method(sc, ma)
+    assert isinstance(mb, MethodB) and mb.opts.active_ellipses
+    out = mb.plan(0.0, x_at(sc.start.pose), world_of(sc))
+    assert out.result.success, out.result.status
+    assert out.info["subset_failed"].startswith("5 of 18 ellipses")
+    assert out.info["ellipses_in_solve"] == 18 and out.info["guess"] == "roadmap"
+    assert "guess_failed" not in out.info
+    # every one of the 18 ellipses holds where the OCP constrains it (the interval boundaries; between them B's own
+    # repairs answer for the dips, as without the pruning)
+    assert least_level(mb, out.result, per_interval=1) >= 1.0 - 1e-6
