@@ -5,32 +5,15 @@ the direct method sets it up."""
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
-import numpy as np
 import pytest
 
-from messages.scenario import ScenarioError, load_scenario, scenario_from_dict
+from messages.scenario import ScenarioError, scenario_from_dict
 from planner.base import ocp_settings
-from planner.direct import obstacle_free_convex_set
 from planner.errors import PlannerConfigError
-from planner.ocp.models import planning_model
 from planner.ocp.problem import DockingOCP, OCPSettings, shift
 
-ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = ROOT / "scenarios" / "milliampere_obstacles_closed_loop.toml"
-
-
-@pytest.fixture(scope="module")
-def problem():
-    sc = load_scenario(SCENARIO)
-    model = planning_model(sc.vessel.model)
-    x0 = np.zeros(model.nx)
-    x0[0:3] = sc.start.pose
-    obstacles = [np.asarray(o.polygon, float) for o in sc.obstacles]
-    region = obstacle_free_convex_set(np.asarray(sc.harbor.polygon, float), obstacles, x0[:2])
-    base = ocp_settings(sc.planner, len(sc.harbor.polygon) + len(obstacles))
-    return model, base, x0, np.asarray(sc.dock.pose, float), region
+from test_ocp_warm_start import problem  # noqa: F401  (the one definition of the fixture)
 
 
 @pytest.fixture(scope="module")
