@@ -70,19 +70,25 @@ def _listening(host: str, port: int) -> bool:
         return False
 
 
-def _stop(proc: subprocess.Popen) -> None:
-    """Stop the rerun wrapper and the viewer binary it started (its own process group)."""
-    if proc.poll() is not None:
-        return
-    try:
-        os.killpg(proc.pid, signal.SIGTERM)
-    except ProcessLookupError:
-        return
-    try:
-        proc.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
+def _stop(proc: subprocess.Popen, grace_s: float = 5.0) -> None:
+    """Stop the rerun wrapper and the viewer binary it started: their whole process group (its own session), TERM
+    and then KILL, until no process of the group is left. Waiting on the wrapper alone is not enough: it can be gone
+    while the binary still serves (found in CI: two viewers left behind, each at half a core, for an hour)."""
+    pgid = proc.pid
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(pgid, sig)
+        except ProcessLookupError:
+            break
+        deadline = time.monotonic() + grace_s
+        while time.monotonic() < deadline:
+            proc.poll()  # reaps the wrapper, so that a zombie does not keep the group alive
+            try:
+                os.killpg(pgid, 0)
+            except ProcessLookupError:
+                return
+            time.sleep(0.05)
+    proc.poll()
 
 
 def serve_web(rrd: Path, host: str, web_port: int, grpc_port: int, log: Path | None = None,

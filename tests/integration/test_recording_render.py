@@ -5,7 +5,6 @@ the origin's and the blue one to its right. Skipped without Debian's chromium an
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import time
 
@@ -59,8 +58,9 @@ def test_north_is_up_and_east_right_in_the_viewer(tmp_path):
                 if all(c is not None for c in found):
                     break
     finally:
-        os.killpg(viewer.pid, signal.SIGTERM)
-        viewer.wait(10)
+        from berth.review import stop
+
+        stop(viewer)  # the viewer's whole process group, until none of it is left
     assert found is not None and all(c is not None for c in found), f"the marks were not drawn: {found}"
     origin, north, east = found
     up, right = origin - north, east - origin  # screen rows grow downwards

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import shutil
 import signal
 import subprocess
@@ -159,9 +160,27 @@ def served(web_run, fmu_dir):
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
             try:
-                proc.wait(10)
+                proc.wait(30)
             except subprocess.TimeoutExpired:
                 proc.kill()
+        _kill_viewers_on(web)  # whatever happened above, no viewer of this test outlives it
+
+
+def _kill_viewers_on(port: int) -> None:
+    """SIGKILL every process serving the web viewer on ``port`` (a test that failed may leave one behind; it is in
+    a session of its own, which no signal to ``berth review`` reaches once that is gone)."""
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            cmd = (Path("/proc") / pid / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"--web-viewer" in cmd and str(port).encode() in cmd:
+            try:
+                os.kill(int(pid), signal.SIGKILL)
+            except OSError:
+                pass
 
 
 def test_review_web_serves_on_localhost_and_ctrl_c_stops_it(served):
