@@ -189,10 +189,12 @@ def _web(run_dir: Path, args) -> int:
     except RuntimeError as exc:
         print(f"berth review: {exc}", file=sys.stderr)
         return 1
-    def _terminate(signum, frame):  # SIGTERM, SIGHUP: stop as Ctrl-C does, the viewer's process group with us
+    def _terminate(signum, frame):  # SIGINT, SIGTERM, SIGHUP: stop, the viewer's process group with us
         raise KeyboardInterrupt
 
-    previous = {sig: signal.signal(sig, _terminate) for sig in (signal.SIGTERM, signal.SIGHUP)}
+    # SIGINT too: a process started with SIGINT ignored (from a pytest-xdist worker, from `nohup`) gets no
+    # KeyboardInterrupt from Python's default handler, and its Ctrl-C did nothing (CI: 60 s without stopping)
+    previous = {sig: signal.signal(sig, _terminate) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:  # from the moment the viewer runs, any interrupt stops it (even one that comes before the wait)
         print(f"berth review: serving {rrd} with the Rerun web viewer (log {log})")
         print(f"open {web_url(args.bind, args.port, grpc)}")
