@@ -194,7 +194,7 @@ def test_review_web_serves_on_localhost_and_ctrl_c_stops_it(served):
         if out:  # bound to 127.0.0.1, not 0.0.0.0
             assert f"127.0.0.1:{port} " in out and f"0.0.0.0:{port} " not in out, out
     proc.send_signal(signal.SIGINT)
-    try:  # ~0.3 s here; it did not stop at all when started with SIGINT ignored (an xdist worker) before review.py handled SIGINT
+    try:  # ~0.3 s here; started with SIGINT ignored (an xdist worker) it once did not stop at all
         rest = proc.communicate(timeout=60)[0]
     except subprocess.TimeoutExpired:
         tree = subprocess.run(["ps", "-o", "pid,ppid,stat,etime,cmd", "--ppid", str(proc.pid), "-p", str(proc.pid)],
