@@ -15,6 +15,12 @@ Two measurements, interleaved so that both sides of a comparison see the same lo
    ``--code DIR`` (repeatable) the same run also with the code in DIR (e.g. a checkout of an earlier commit:
    ``git worktree add /tmp/before HEAD~3``), its build/fmus linked from here: before and after side by side.
 
+3. ``floors``: what any two-process lockstep costs here, below Berth: the same 200-byte ping-pong between two Python
+   processes through a Unix socketpair (the operating system and interpreter alone), and through Zenoh alone, in
+   the run's topology (a router listening on loopback TCP, a client connecting to it; ring-channel receivers, as
+   ``Bus.inbox``) without Berth's login, access control, signatures or codec. ``roundtrip`` minus the Zenoh floor is
+   what Berth's bus adds. ``benchmarks.perf`` prints them beside its lockstep goals.
+
 Nothing here asserts a time. ``--json PATH`` writes every figure.
 """
 from __future__ import annotations
@@ -33,6 +39,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "milliampere_station_keeping.toml"
 MODES = ("queue", "inbox")
+FLOORS = ("socketpair", "zenoh")
+PING = b"x" * 200
+"""The floors' payload: about a signed ``VesselState`` (97 bytes of JSON and a 20-byte signature) and a command."""
 
 
 # -- 1. the bus round trip ---------------------------------------------------------------------------------------
@@ -109,6 +118,124 @@ def roundtrip(mode: str, n: int) -> dict:
             "p90_us": 1e6 * times[int(0.9 * (len(times) - 1))], "cpu_us": 1e6 * cpu / n}
 
 
+# -- 3. the transport floors -------------------------------------------------------------------------------------
+
+def _echo_socket(fd: int) -> None:
+    """The far end of the socketpair floor: echo every message until the socket closes."""
+    import socket
+
+    sock = socket.socket(fileno=fd)
+    while True:
+        data = sock.recv(4096)
+        if not data:
+            return
+        sock.sendall(data)
+
+
+def _echo_zenoh(endpoint: str) -> None:
+    """The far end of the Zenoh floor: a client that echoes ``floor/ping`` on ``floor/pong`` until an empty one."""
+    import zenoh
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    with zenoh.open(conf) as session:
+        pub = session.declare_publisher("floor/pong", express=True)
+        sub = session.declare_subscriber("floor/ping", zenoh.handlers.RingChannel(64))
+        session.liveliness().declare_token("floor/echo")
+        while True:
+            data = sub.recv().payload.to_bytes()
+            pub.put(data)
+            if not data:
+                time.sleep(0.1)
+                return
+
+
+def _summary(name: str, times: list[float], cpu: float, n: int) -> dict:
+    times.sort()
+    return {"mode": name, "n": n, "median_us": 1e6 * statistics.median(times),
+            "p90_us": 1e6 * times[int(0.9 * (len(times) - 1))], "cpu_us": 1e6 * cpu / n}
+
+
+def socket_floor(n: int) -> dict:
+    """``n`` round trips of ``PING`` through a Unix socketpair to an echoing child process."""
+    import socket
+
+    mine, theirs = socket.socketpair()
+    child = subprocess.Popen([sys.executable, "-m", "benchmarks.bench_lockstep", "--echo-socket",
+                              str(theirs.fileno())], cwd=ROOT, pass_fds=(theirs.fileno(),),
+                             env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    theirs.close()
+    try:
+        times, warm = [], 20
+        for k in range(warm + n):
+            if k == warm:
+                cpu0 = time.process_time()
+            a = time.perf_counter()
+            mine.sendall(PING)
+            got = b""
+            while len(got) < len(PING):
+                data = mine.recv(4096)
+                if not data:
+                    raise RuntimeError("the socketpair echo went away")
+                got += data
+            if got != PING:
+                raise RuntimeError(f"round trip {k}: the socketpair echo sent back other bytes")
+            if k >= warm:
+                times.append(time.perf_counter() - a)
+        cpu = time.process_time() - cpu0
+    finally:
+        mine.close()
+        child.wait(timeout=30)
+    return _summary("socketpair", times, cpu, n)
+
+
+def zenoh_floor(n: int) -> dict:
+    """``n`` round trips of ``PING`` through Zenoh alone: this process a router listening on loopback TCP (as the
+    orchestrator's session), the echo a client (as a spawned participant)."""
+    import zenoh
+
+    from messages.bus import free_tcp_endpoint
+
+    endpoint = free_tcp_endpoint()
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"router"')
+    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    with zenoh.open(conf) as session:
+        up: queue.Queue = queue.Queue()
+        watch = session.liveliness().declare_subscriber("floor/echo", lambda s: up.put(s.kind))
+        pub = session.declare_publisher("floor/ping", express=True)
+        sub = session.declare_subscriber("floor/pong", zenoh.handlers.RingChannel(64))
+        child = subprocess.Popen([sys.executable, "-m", "benchmarks.bench_lockstep", "--echo-zenoh", endpoint],
+                                 cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
+        try:
+            up.get(timeout=60)
+            times, warm = [], 20
+            for k in range(warm + n):
+                if k == warm:
+                    cpu0 = time.process_time()
+                a = time.perf_counter()
+                pub.put(PING)
+                if sub.recv().payload.to_bytes() != PING:
+                    raise RuntimeError(f"round trip {k}: the Zenoh echo sent back other bytes")
+                if k >= warm:
+                    times.append(time.perf_counter() - a)
+            cpu = time.process_time() - cpu0
+            pub.put(b"")
+            child.wait(timeout=30)
+        finally:
+            if child.poll() is None:
+                child.kill()
+            watch.undeclare()
+    return _summary("zenoh", times, cpu, n)
+
+
+def floor(name: str, n: int) -> dict:
+    return socket_floor(n) if name == "socketpair" else zenoh_floor(n)
+
+
 # -- 2. a station-keeping run ------------------------------------------------------------------------------------
 
 def _run_child(out: str, minutes: float) -> None:
@@ -164,11 +291,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--minutes", type=float, default=2.0, help="sim minutes of each station-keeping run (default 2)")
     ap.add_argument("--code", action="append", default=[], type=Path, metavar="DIR",
                     help="also run station keeping with the code in DIR (repeatable)")
-    ap.add_argument("--only", choices=("roundtrip", "run"), default=None)
+    ap.add_argument("--only", choices=("roundtrip", "floors", "run"), default=None)
     ap.add_argument("--json", type=Path, default=None, metavar="PATH", help="write every figure to PATH")
     ap.add_argument("--answer", nargs=3, help=argparse.SUPPRESS)
     ap.add_argument("--run-child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--echo-socket", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--echo-zenoh", default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.echo_socket is not None:
+        _echo_socket(args.echo_socket)
+        return 0
+    if args.echo_zenoh:
+        _echo_zenoh(args.echo_zenoh)
+        return 0
     if args.answer:
         _answer(*args.answer)
         return 0
@@ -176,6 +311,7 @@ def main(argv: list[str] | None = None) -> int:
         _run_child(args.run_child, args.minutes)
         return 0
     trips: dict[str, list[dict]] = {m: [] for m in MODES}
+    floors: dict[str, list[dict]] = {m: [] for m in FLOORS}
     codes = [ROOT, *[c.resolve() for c in args.code]]
     runs: dict[str, list[dict]] = {str(c): [] for c in codes}
     with tempfile.TemporaryDirectory(prefix="bench-lockstep-") as tmp:
@@ -183,6 +319,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.only in (None, "roundtrip"):
                 for mode in (MODES if r % 2 == 0 else MODES[::-1]):
                     trips[mode].append(roundtrip(mode, args.roundtrips))
+            if args.only in (None, "roundtrip", "floors"):
+                for name in (FLOORS if r % 2 == 0 else FLOORS[::-1]):
+                    floors[name].append(floor(name, args.roundtrips))
             if args.only in (None, "run"):
                 for i, code in enumerate(codes if r % 2 == 0 else codes[::-1]):
                     runs[str(code)].append(station_keeping(code, args.minutes, Path(tmp), f"run-{r}-{i}"))
@@ -202,8 +341,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"   {code[-40:]:<40}{_med(rows, 'ms_per_step'):>9.3f}{_med(rows, 'overhead_median_ms'):>17.3f}"
                   f"{_med(rows, 'overhead_p95_ms'):>7.2f}{_med(rows, 'orchestrator_cpu_ms_per_step'):>18.3f}"
                   f"{_med(rows, 'real_time_factor'):>7.0f}")
+    if any(floors.values()):
+        print(f"\n3. the floors: {len(PING)} bytes there and back between two processes, {args.roundtrips} per repeat")
+        print(f"   {'through':<14}{'median us':>11}{'p90 us':>9}{'this side CPU us':>18}")
+        for name, rows in floors.items():
+            print(f"   {name:<14}{_med(rows, 'median_us'):>11.0f}{_med(rows, 'p90_us'):>9.0f}{_med(rows, 'cpu_us'):>18.0f}")
     if args.json:
-        args.json.write_text(json.dumps({"roundtrip": trips, "runs": runs, "repeats": args.repeats,
+        args.json.write_text(json.dumps({"roundtrip": trips, "floors": floors, "runs": runs, "repeats": args.repeats,
                                          "minutes": args.minutes}, indent=1))
     return 0
 

@@ -18,7 +18,8 @@ Five sections, each with the issue's goals next to what was measured ("met" or "
 5. ``lockstep``: the per-step wall time of a lockstep station-keeping run with separate processes
    (``berth.api.run``; summary ``loop_wall_time_s / steps``, ``step_overhead_ms``) next to an in-process loop of
    the same FMU and the same DP controller for the same number of steps, the ratio, and the milliAmpere docking
-   demo's real-time factor.
+   demo's real-time factor; beside them, what one crossing to another process and back costs here below Berth
+   (a Unix socketpair, Zenoh alone) and through Berth's bus (``benchmarks.bench_lockstep``).
 
 Interleaved: every repeat runs every selected section, and within a section the cases take turns solve by
 solve (replans) or run by run, so machine noise hits all alike; medians over everything; ratios are computed
@@ -716,6 +717,9 @@ class LockstepBench:
         self.loop_ctrl_ms: list[float] = []
         self.inner = 5
         """In-process loops per repeat (each from the start, as the run)."""
+        self.trips: dict[str, list[float]] = {"socketpair": [], "zenoh": [], "bus": []}
+        """Round-trip medians (us) per repeat: the floors below Berth and Berth's bus (``benchmarks.bench_lockstep``)."""
+        self.trip_n = 1000
         self.steps: int | None = None
         self.fmu = ""
 
@@ -795,6 +799,13 @@ class LockstepBench:
             self.loop_plant_ms.append(1e3 * in_plant)
             self.loop_ctrl_ms.append(1e3 * in_ctrl)
         self.demo_runs.append(self._run(self.demo, "demo", r))
+        from benchmarks import bench_lockstep
+
+        order = ("socketpair", "zenoh", "bus") if r % 2 == 0 else ("bus", "zenoh", "socketpair")
+        for name in order:
+            res = (bench_lockstep.roundtrip("inbox", self.trip_n) if name == "bus"
+                   else bench_lockstep.floor(name, self.trip_n))
+            self.trips[name].append(res["median_us"])
 
     def reports(self) -> list[Report]:
         keep_ms = [k["step_ms"] for k in self.keep_runs if k["step_ms"] is not None]
@@ -831,13 +842,27 @@ class LockstepBench:
             rep.lines.append(f"docking demo: {plan[-1]['solves']} solves, median {_num(med)} "
                              f"ms; solves x median / loop wall time = {_num(None if share is None else 100 * share)} % "
                              "of the run waiting for the planner (approximate)")
+        from benchmarks.bench_lockstep import PING
+
+        sock, zen, bus = (_median(self.trips[k]) for k in ("socketpair", "zenoh", "bus"))
+        if bus is not None:
+            loop_us = 1e3 * _median(self.loop_ms) if self.loop_ms else None
+            rep.lines.append(f"round trip between two processes, {len(PING)} bytes each way (medians, "
+                             f"us): a Unix socketpair {_num(sock)}, Zenoh alone {_num(zen)} (router and client on "
+                             f"loopback TCP), Berth's bus {_num(bus)} (state -> command: login, access control, "
+                             "signatures, codec)")
+            if loop_us:
+                rep.lines.append(f"the 2× goal leaves {_num(loop_us)} us a step for crossing to the controller and "
+                                 f"back: Zenoh alone takes {_num(_ratio(zen, loop_us))}× that, the socketpair "
+                                 f"{_num(_ratio(sock, loop_us))}×")
         rep.goals = [verdict(Goal("station keeping: lockstep / in-process", 2.0, "×"), ratio),
                      verdict(Goal("station keeping: step overhead median", 0.3, " ms"), _median(over)),
                      verdict(Goal("docking demo: real-time factor", 200.0, "×", at_least=True), _median(rtf))]
         rep.data = {"station_keeping_runs": self.keep_runs, "in_process_ms_per_step": self.loop_ms,
                     "in_process_plant_ms_per_step": self.loop_plant_ms,
                     "in_process_controller_ms_per_step": self.loop_ctrl_ms,
-                    "demo_runs": self.demo_runs, "ratio": ratio, "fmu": fmu}
+                    "demo_runs": self.demo_runs, "ratio": ratio, "fmu": fmu,
+                    "round_trip_us": self.trips}
         return [rep]
 
 

@@ -114,3 +114,14 @@ def test_obstacles_are_placed_off_the_route_inside_the_harbor():
         assert p.area == pytest.approx(2.5**2)
         assert all(p.distance(q) >= 6.0 for q in polys[i + 1:])
     assert not any(p.contains(Point(sc.dock.pose[:2])) for p in polys)
+
+
+@pytest.mark.parametrize("name", ["socketpair", "zenoh"])
+def test_the_transport_floors_cross_to_a_real_process_and_back(name):
+    """The floors ``benchmarks.perf`` prints beside the lockstep goals: an echo in its own process, every payload
+    back unchanged (the floor raises otherwise), one time per round trip after the warm-up."""
+    from benchmarks import bench_lockstep
+
+    res = bench_lockstep.floor(name, 30)
+    assert res["mode"] == name and res["n"] == 30
+    assert 0 < res["median_us"] <= res["p90_us"]
