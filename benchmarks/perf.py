@@ -73,7 +73,7 @@ VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
 ``fallback_solver``). ``ipopt`` is the set-up before issue 15; the default since is ``ipopt-pd`` for method
 direct and ``ipopt`` for A and B (``warm_start = "auto"``). ``rti``: real-time iterations
 (``planner.ocp.rti``), methods direct and A only (``VARIANT_METHODS``)."""
-VARIANT_METHODS: dict[str, tuple[str, ...]] = {"rti": ("direct", "A")}
+VARIANT_METHODS: dict[str, tuple[str, ...]] = {}
 """The methods a variant is built for (the others are left out of its rows); unlisted: every method."""
 DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"

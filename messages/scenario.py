@@ -601,9 +601,6 @@ def _validate(sc: Scenario) -> Scenario:
             raise ScenarioError(f"{src}: vessel.ports.{role}.factor must not be 0 (SI = factor * value + offset)")
     _choice(src, "planner.method", sc.planner.method, METHODS)
     _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop", "rti"))
-    if sc.planner.solver == "rti" and sc.planner.method not in ("direct", "A"):
-        raise ScenarioError(f"{src}: planner.solver = 'rti' is built for methods 'direct' and 'A' (their polygon "
-                            f"OCPs), not {sc.planner.method!r}: set planner.solver = 'ipopt' or 'fatrop' for it")
     _choice(src, "planner.warm_start", sc.planner.warm_start, ("auto", "primal", "primal_dual"))
     _choice(src, "planner.fallback_solver", sc.planner.fallback_solver, ("none", "ipopt"))
     if sc.planner.fallback_solver == "ipopt" and sc.planner.solver == "ipopt":

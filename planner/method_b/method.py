@@ -71,6 +71,7 @@ from ..geometry.ellipses import Ellipse, _splits_for, _world_points, chord_facto
 from ..geometry.polygons import coerce_polygon, hull_half_length, hull_half_width
 from ..ocp.hull_points import HullPointEllipseConstraint
 from ..ocp.models import PlanningModel
+from ..ocp.rti import docking_ocp
 from ..ocp.problem import (DockingOCP, HalfSpaceConstraint, OCPResult, OCPSettings, guess_from_trajectory,
                            hold_guess, polygon_halfspaces)
 from ..world import World
@@ -246,7 +247,7 @@ class MethodB(PlanningMethod):
             if want[1] > 0:
                 spatial.append(HullPointEllipseConstraint(want[1], st.ellipse_eps, self.splits))
             spatial += self.dynamic.pieces(st.ellipse_eps)
-            self._ocp = DockingOCP(self.model, st, spatial=spatial)
+            self._ocp = docking_ocp(self.model, st, spatial=spatial)
             self._ocp_shape = want
             self._want_shape = want
         return self._ocp
