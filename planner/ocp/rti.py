@@ -62,6 +62,12 @@ from .problem import (DockingOCP, EllipseConstraint, InitialGuess, MovingEllipse
 
 __all__ = ["RTIDockingOCP", "docking_ocp", "rk4"]
 
+FIRST_TRUST_GROWTH = 2.0
+FIRST_TRUST_MAX = 0.8
+"""A first plan's heading trust region (rad): from ``rti_heading_step``, grown by FIRST_TRUST_GROWTH after a QP that
+did not raise the violation (or left it within ``rti_tol``), shrunk back by it after one that did, at most
+FIRST_TRUST_MAX (see ``RTIDockingOCP._first``)."""
+
 
 def rk4(model: PlanningModel, h: float, steps: int) -> ca.Function:
     """F(x, u): ``steps`` explicit RK4 steps of the model's ODE over ``h`` seconds, physical units, SX."""
@@ -277,13 +283,14 @@ class RTIDockingOCP(DockingOCP):
         """The largest violation of the NLP's rows (scaled units): dynamics gaps, thrust discs, spatial rows."""
         return float(np.max(np.maximum(self._lbg - g, 0.0) + np.maximum(g - self._ubg, 0.0), initial=0.0))
 
-    def _qp_step(self, z, p, lbw, ubw, lam_x=None, lam_g=None):
-        """One SQP step at ``z``: the QP's full step. Returns (z_new, lam_x, lam_g, ok, status)."""
+    def _qp_step(self, z, p, lbw, ubw, lam_x=None, lam_g=None, trust: float | None = None):
+        """One SQP step at ``z``: the QP's full step, the angles moved by at most ``trust`` (default
+        ``rti_heading_step``). Returns (z_new, lam_x, lam_g, ok, status)."""
         gv, A, _, grad = self._qp_data(z, p)
         gv = np.array(gv).ravel()
         H = self._hessian(z, p)
         lo, hi = lbw - z, ubw - z
-        trust = self.settings.rti_heading_step
+        trust = self.settings.rti_heading_step if trust is None else trust
         if math.isfinite(trust):
             ia = self._ix[1:, self._angles].ravel()
             lo[ia], hi[ia] = np.maximum(lo[ia], -trust), np.minimum(hi[ia], trust)
@@ -426,12 +433,17 @@ class RTIDockingOCP(DockingOCP):
         z, lam_x, lam_g, f_prev, it = z0, None, None, math.inf, 0
         status = "no SQP iterations (rti_first_iterations = 0)"
         self._last_solver = self._qp
+        trust, v_prev = st.rti_heading_step, math.inf
         for it in range(1, st.rti_first_iterations + 1):
-            z, lam_x, lam_g, ok, status = self._qp_step(z, p, lbw, ubw, lam_x, lam_g)
+            z, lam_x, lam_g, ok, status = self._qp_step(z, p, lbw, ubw, lam_x, lam_g, trust)
             if not ok:
                 break
             f = float(self._J(z, p))
             viol = self._violation(np.array(self._g(z, p)).ravel())
+            if math.isfinite(trust):
+                trust = (min(trust * FIRST_TRUST_GROWTH, FIRST_TRUST_MAX) if viol <= max(v_prev, st.rti_tol)
+                         else st.rti_heading_step)
+            v_prev = viol
             if viol <= st.rti_tol and abs(f - f_prev) <= 1e-4 * max(1.0, abs(f)):
                 res = self._result(z, f, True, "SQP_Converged", {"iter_count": it}, time.perf_counter() - t_start,
                                    goal, t0)

@@ -179,12 +179,9 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp(problem):
     with pytest.raises(ScenarioError, match=r"planner\.solver = 'sqp' is not one of 'ipopt', 'fatrop', 'rti'"):
         scenario_from_dict(data)
     data["planner"]["solver"] = "rti"
-    for method in ("direct", "A"):
+    for method in ("direct", "A", "B", "hybrid"):
         data["planner"]["method"] = method
         assert ocp_settings(scenario_from_dict(data).planner, 4).solver == "rti"
-    data["planner"]["method"] = "B"
-    with pytest.raises(ScenarioError, match=r"planner\.solver = 'rti' is built for methods 'direct' and 'A'"):
-        scenario_from_dict(data)
     model, base, *_ = problem
     assert isinstance(docking_ocp(model, dataclasses.replace(base, solver="ipopt")), DockingOCP)
     assert not isinstance(docking_ocp(model, dataclasses.replace(base, solver="ipopt")), RTIDockingOCP)
