@@ -72,7 +72,7 @@ VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
 """Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``,
 ``fallback_solver``). ``ipopt`` is the set-up before issue 15; the default since is ``ipopt-pd`` for method
 direct and ``ipopt`` for A and B (``warm_start = "auto"``). ``rti``: real-time iterations
-(``planner.ocp.rti``), methods direct and A only (``VARIANT_METHODS``)."""
+(``planner.ocp.rti``), every method."""
 VARIANT_METHODS: dict[str, tuple[str, ...]] = {}
 """The methods a variant is built for (the others are left out of its rows); unlisted: every method."""
 DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")

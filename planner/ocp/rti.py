@@ -1,8 +1,10 @@
 """Real-time iterations (SQP-RTI, in the style of acados) on an RK4 multiple-shooting transcription of the docking OCP.
 
-``RTIDockingOCP(model, settings)`` (``OCPSettings.solver = "rti"``, scenario key ``[planner] solver = "rti"``, methods
-direct and A) plans the same problem as ``DockingOCP``: the same planning model, objective, spatial pieces (hull
-vertices in the polygon with slack; ellipse pieces are accepted but untested) and parameters, but transcribed by
+``RTIDockingOCP(model, settings)`` (``OCPSettings.solver = "rti"``, scenario key ``[planner] solver = "rti"``, every
+method) plans the same problem as ``DockingOCP``: the same planning model, objective, spatial pieces (hull vertices in
+the polygon with slack; method B's obstacle ellipses on hull points, hard, linearised in the QP like any row; a slot
+left empty is the constant row -1 <= 0, so B's active-ellipse pruning needs no new OCP until more ellipses are in a
+solve than it has slots, as for IPOPT) and parameters, but transcribed by
 multiple shooting: the states x_k at the N + 1 interval boundaries and the piecewise-constant controls u_k are the
 variables, and x_{k+1} = F(x_k, u_k) is ``OCPSettings.rk4_steps`` (2) steps of explicit RK4 over h = T/N. The running
 cost is h l(x_k, u_k) at the interval starts plus h l(x_N, 0) at the end (a rectangle rule on the shooting grid),
@@ -30,7 +32,13 @@ How a plan is made:
   with the thrust off, so the start is dynamically consistent; the QP's multipliers are shifted with it.
 - **A first plan** (no plan of this OCP to continue: the first, or a new leg of method A) runs up to
   ``rti_first_iterations`` = 10 such SQP iterations from its guess and is taken once the objective settles
-  (relative change < 1e-4) within ``rti_tol``; else IPOPT solves the shooting NLP from the same guess.
+  (relative change < 1e-4) within ``rti_tol``; else IPOPT solves the shooting NLP from the same guess. Its heading
+  trust region widens (``FIRST_TRUST_GROWTH``) while the violation does not grow: at 0.2 rad throughout, method B's
+  first plan from its road-map guess (a dock heading far from the guess's) moved 0.2 rad in every QP and fell to
+  IPOPT after 10 (330 ms, milliAmpere obstacles harbor); widening, it settles in 10 QPs (93-113 ms, objective 1e-5
+  above IPOPT's). A new leg of method A from the previous plan shifted instead of its line guess was measured and
+  left out: a leg's plan then took 5 QPs as from the guess (the plan changes a lot at a switch; 2 instead of 5 on
+  the last leg), and the lockstep docking took 280.4 s against 245.7 s.
 - **Failing safe**: a QP the solver does not solve, or a step that leaves the NLP's constraint violation (dynamics
   gaps, thrust discs, spatial rows with their slack; scaled units) above ``rti_tol``, is a failed solve
   (``success=False``, the status says which), exactly as a failed IPOPT solve, so the planner keeps its last
@@ -65,8 +73,11 @@ __all__ = ["RTIDockingOCP", "docking_ocp", "rk4"]
 FIRST_TRUST_GROWTH = 2.0
 FIRST_TRUST_MAX = 0.8
 """A first plan's heading trust region (rad): from ``rti_heading_step``, grown by FIRST_TRUST_GROWTH after a QP that
-did not raise the violation (or left it within ``rti_tol``), shrunk back by it after one that did, at most
-FIRST_TRUST_MAX (see ``RTIDockingOCP._first``)."""
+did not raise the violation (or left it within ``rti_tol``), at most FIRST_TRUST_MAX, back to ``rti_heading_step``
+after one that raised it (halving instead oscillated: method A's partial-map leg, 0.4-0.8 rad, violation 0.1-0.2).
+Measured on the first plans of the milliAmpere scenarios against 0.2 rad fixed: B 330 -> 93 ms (obstacles), 108 ->
+52 (open harbor), 477 -> 83 (partial map); direct 10 -> 6 QPs (open harbor); A unchanged (4 QPs; its partial-map
+leg falls to IPOPT either way). Replans keep ``rti_heading_step``."""
 
 
 def rk4(model: PlanningModel, h: float, steps: int) -> ca.Function:
@@ -279,6 +290,16 @@ class RTIDockingOCP(DockingOCP):
         vals = np.concatenate([psd(blocks).reshape(-1), psd(end).reshape(-1)])
         return ca.DM(self._H_sp, vals[self._H_perm])
 
+    def _widen(self, trust: float, viol: float, v_prev: float) -> float:
+        """The next QP's heading trust region (``FIRST_TRUST_GROWTH``): wider after a QP that did not raise the
+        violation (or left it within ``rti_tol``), back to ``rti_heading_step`` after one that did."""
+        st = self.settings
+        if not math.isfinite(trust):
+            return trust
+        if viol <= max(v_prev, st.rti_tol):
+            return max(trust, min(trust * FIRST_TRUST_GROWTH, FIRST_TRUST_MAX))
+        return st.rti_heading_step
+
     def _violation(self, g: np.ndarray) -> float:
         """The largest violation of the NLP's rows (scaled units): dynamics gaps, thrust discs, spatial rows."""
         return float(np.max(np.maximum(self._lbg - g, 0.0) + np.maximum(g - self._ubg, 0.0), initial=0.0))
@@ -387,7 +408,6 @@ class RTIDockingOCP(DockingOCP):
         """As ``DockingOCP.solve``: a replan from this OCP's plan shifted by whole intervals is a real-time iteration
         (one or two QPs; failing, a failed solve); any other start is a first plan (SQP until it settles, else
         IPOPT)."""
-        st = self.settings
         x0, goal, data, p, lbw, ubw = self._problem(x0, goal, polygon, ellipses, weights, spatial)
         z0, lam, from_plan = self._start(warm_start, x0, goal, data)
         z0 = np.clip(z0, lbw, ubw)
@@ -440,10 +460,7 @@ class RTIDockingOCP(DockingOCP):
                 break
             f = float(self._J(z, p))
             viol = self._violation(np.array(self._g(z, p)).ravel())
-            if math.isfinite(trust):
-                trust = (min(trust * FIRST_TRUST_GROWTH, FIRST_TRUST_MAX) if viol <= max(v_prev, st.rti_tol)
-                         else st.rti_heading_step)
-            v_prev = viol
+            trust, v_prev = self._widen(trust, viol, v_prev), viol
             if viol <= st.rti_tol and abs(f - f_prev) <= 1e-4 * max(1.0, abs(f)):
                 res = self._result(z, f, True, "SQP_Converged", {"iter_count": it}, time.perf_counter() - t_start,
                                    goal, t0)
