@@ -55,7 +55,8 @@ def first(problem, ocp):
 
 def test_the_first_plan_is_sqp_when_it_settles_and_ipopt_otherwise(problem, ocp, first):
     """A plan with no previous plan: full-step SQP from the line guess, taken once the objective settles (measured:
-    10 QPs, 2.8e-4 above IPOPT's optimum, 103 ms of CPU against IPOPT's 252 ms); with rti_first_iterations = 0, or
+    6 QPs with the widening heading trust region, 1.1e-5 above IPOPT's optimum, 31 ms of CPU against IPOPT's 166 ms;
+    10 QPs, 2.8e-4 above, with the trust region held at 0.2 rad); with rti_first_iterations = 0, or
     when it does not settle within them, IPOPT's optimum."""
     model, base, x0, dock, region = problem
     res = ocp.solve(x0, dock, polygon=region)

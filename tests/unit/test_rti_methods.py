@@ -72,6 +72,9 @@ def test_method_b_plans_and_replans_by_real_time_iterations(method_b):
     first = outs[0].result
     assert first.success and first.solver == "rti", first.status
     assert outs[0].info["guess"] == "roadmap" and outs[0].info["ellipses_in_solve"] >= 1
+    # settled by SQP, not IPOPT after it (30 iterations with the trust region held at 0.2 rad)
+    again = outs[0].info["repairs"] + outs[0].info["ellipses_added"]
+    assert first.iterations <= m.settings.rti_first_iterations + m.settings.rti_iterations * again
     for o in outs[1:]:
         assert o.result.success and o.result.status == "RTI_Step" and o.info["guess"] == "shifted", o.result.status
         assert o.result.iterations <= m.settings.rti_iterations + o.info["repairs"] + o.info["ellipses_added"]
@@ -83,7 +86,6 @@ def test_method_b_plans_and_replans_by_real_time_iterations(method_b):
         assert not m._dips(o.result, m._statics(world), set())
 
 
-@pytest.mark.slow
 def test_a_refused_real_time_iteration_of_method_b_is_a_failed_solve():
     """With a tolerance no step can meet, B's first plan is IPOPT's (after the SQP) and the replan's real-time
     iteration is refused: a failed solve (the planner process then keeps the last plan or holds), B keeps its last
