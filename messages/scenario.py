@@ -216,8 +216,8 @@ class PlannerConfig:
     degree: int = 3
     """Legendre collocation degree."""
     solver: str = "ipopt"
-    """ipopt | fatrop | rti (real-time iterations: one or two structured QPs per replan on an RK4 multiple-shooting
-    transcription, the first plan by IPOPT; see planner.ocp.rti)"""
+    """ipopt | fatrop | rti (real-time iterations, every method: one or two structured QPs per replan on an RK4
+    multiple-shooting transcription, a first plan by SQP until it settles, else IPOPT; see planner.ocp.rti)"""
     fallback_solver: str = "none"
     """none | ipopt: a solve the solver (fatrop) fails, or leaves unconverged after 100 iterations, is made again by
     IPOPT from the same guess (see OCPSettings.fallback)."""
