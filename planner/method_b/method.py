@@ -113,7 +113,10 @@ class MethodBSettings:
     ``near_level`` of (level q < near_level, q = 1 on the ellipse), plus any a solved plan enters at the checked
     samples (``samples_per_interval``), re-solved from that plan until it enters none. The plan then keeps
     outside every ellipse as with all of them in the OCP, whose size follows the ellipses that bind (a padding
-    row costs IPOPT as much as a real one). False: every known obstacle's ellipse in every solve."""
+    row costs IPOPT as much as a real one). False: every known obstacle's ellipse in every solve. With
+    ``solver = "rti"`` the same holds (milliAmpere open harbor, 10 seeded obstacles off the route, warm replans:
+    5.4 ms pruned, 24.4 ms with all 10 in the QP, 18.1 ms with 10 empty slots; IPOPT-pd 64 and 552 ms), and the
+    OCP keeps the slots it grew to, so a replan stays a real-time iteration of the same OCP."""
     near_level: float = 4.0
     """The level below which a guess's hull point puts an ellipse in the solve (4: within twice its semi-axes)."""
 
