@@ -55,7 +55,8 @@ def first(problem, ocp):
 
 def test_the_first_plan_is_sqp_when_it_settles_and_ipopt_otherwise(problem, ocp, first):
     """A plan with no previous plan: full-step SQP from the line guess, taken once the objective settles (measured:
-    10 QPs, 2.8e-4 above IPOPT's optimum, 103 ms of CPU against IPOPT's 252 ms); with rti_first_iterations = 0, or
+    6 QPs with the widening heading trust region, 1.1e-5 above IPOPT's optimum, 31 ms of CPU against IPOPT's 166 ms;
+    10 QPs, 2.8e-4 above, with the trust region held at 0.2 rad); with rti_first_iterations = 0, or
     when it does not settle within them, IPOPT's optimum."""
     model, base, x0, dock, region = problem
     res = ocp.solve(x0, dock, polygon=region)
@@ -179,12 +180,9 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp(problem):
     with pytest.raises(ScenarioError, match=r"planner\.solver = 'sqp' is not one of 'ipopt', 'fatrop', 'rti'"):
         scenario_from_dict(data)
     data["planner"]["solver"] = "rti"
-    for method in ("direct", "A"):
+    for method in ("direct", "A", "B", "hybrid"):
         data["planner"]["method"] = method
         assert ocp_settings(scenario_from_dict(data).planner, 4).solver == "rti"
-    data["planner"]["method"] = "B"
-    with pytest.raises(ScenarioError, match=r"planner\.solver = 'rti' is built for methods 'direct' and 'A'"):
-        scenario_from_dict(data)
     model, base, *_ = problem
     assert isinstance(docking_ocp(model, dataclasses.replace(base, solver="ipopt")), DockingOCP)
     assert not isinstance(docking_ocp(model, dataclasses.replace(base, solver="ipopt")), RTIDockingOCP)
