@@ -263,12 +263,23 @@ class RTIDockingOCP(DockingOCP):
         self._qp = ca.conic("rti_qp", st.rti_qp_solver, {"h": self._H_sp, "a": self._A_sp}, qp_opts)
         self.linear_solver = f"{st.rti_qp_solver} (QP)"
 
-        nlp = {"x": z, "p": p, "f": J, "g": gg}
-        self._solver, self.ipopt_linear_solver = self._make_solver(nlp, eq, kind="ipopt")
+        # IPOPT on the shooting NLP is built on first use (``_solver``): it is about 60 % of this build (1.1 of 1.9 s
+        # of CPU, milliAmpere N = 60), and a run whose first plans settle by SQP never needs it
+        self._ipopt_nlp = ({"x": z, "p": p, "f": J, "g": gg}, eq)
+        self._ipopt_solver = None
+        self.ipopt_linear_solver = self.fallback_linear_solver = "mumps"
         self._warm_solver = None
-        self._fallback = self._solver if st.fallback == "ipopt" else None
-        self.fallback_linear_solver = self.ipopt_linear_solver
-        self._last_solver = self._solver
+        self._last_solver = self._qp
+
+    @property
+    def _solver(self):
+        """IPOPT on the shooting NLP (first plans that do not settle by SQP, ``fallback = "ipopt"``, ``solve_ipopt``),
+        built the first time it is needed."""
+        if self._ipopt_solver is None:
+            nlp, eq = self._ipopt_nlp
+            self._ipopt_solver, self.ipopt_linear_solver = self._make_solver(nlp, eq, kind="ipopt")
+            self.fallback_linear_solver = self.ipopt_linear_solver
+        return self._ipopt_solver
 
     # ----------------------------------------------------------------------------------------------------------
     def _hessian(self, z: np.ndarray, p: np.ndarray) -> ca.DM:
@@ -435,7 +446,7 @@ class RTIDockingOCP(DockingOCP):
             status = "RTI_Step"
         res = self._result(z, float(self._J(z, p)), ok, status, {"iter_count": it}, elapsed, goal, t0)
         res = dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm="primal_dual")
-        if not ok and self._fallback is not None:
+        if not ok and st.fallback == "ipopt":
             fb = self._ipopt(z0, p, lbw, ubw, goal, t0, warm="primal")
             return dataclasses.replace(fb, status=f"{fb.status} (ipopt after rti: {status})",
                                        solve_time_s=elapsed + fb.solve_time_s, iterations=it + fb.iterations,
