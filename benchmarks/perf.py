@@ -71,9 +71,9 @@ VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
     "rti": ("RTI (HPIPM)", {"solver": "rti", "warm_start": "primal", "fallback_solver": "none"}),
 }
 """Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``,
-``fallback_solver``). ``ipopt`` is the set-up before issue 15; the default since is ``ipopt-pd`` for method
-direct and ``ipopt`` for A and B (``warm_start = "auto"``). ``rti``: real-time iterations
-(``planner.ocp.rti``), every method."""
+``fallback_solver``). ``ipopt`` is the set-up before issue 15; ``rti``: real-time iterations (``planner.ocp.rti``),
+every method. The scenarios' default (``planner.solver = "auto"``, ``warm_start = "auto"``) is ``rti`` for the
+milliAmpere's method direct, ``ipopt`` for A and B (``messages.scenario.RTI_BY_DEFAULT``)."""
 VARIANT_METHODS: dict[str, tuple[str, ...]] = {}
 """The methods a variant is built for (the others are left out of its rows); unlisted: every method."""
 DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")

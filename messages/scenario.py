@@ -35,6 +35,9 @@ from .errors import ScenarioError
 
 __all__ = [
     "METHODS",
+    "SOLVERS",
+    "RTI_BY_DEFAULT",
+    "solver_for",
     "CONTROL_MODES",
     "TERMINAL_CONDITIONS",
     "VesselConfig",
@@ -215,9 +218,10 @@ class PlannerConfig:
     intervals: int = 60
     degree: int = 3
     """Legendre collocation degree."""
-    solver: str = "ipopt"
-    """ipopt | fatrop | rti (real-time iterations, every method: one or two structured QPs per replan on an RK4
-    multiple-shooting transcription, a first plan by SQP until it settles, else IPOPT; see planner.ocp.rti)"""
+    solver: str = "auto"
+    """auto | ipopt | fatrop | rti (real-time iterations, every method: one or two structured QPs per replan on an
+    RK4 multiple-shooting transcription, a first plan by SQP until it settles, else IPOPT; see planner.ocp.rti).
+    auto: rti where it was measured to dock as IPOPT does (``RTI_BY_DEFAULT``), ipopt elsewhere (``solver_for``)."""
     fallback_solver: str = "none"
     """none | ipopt: a solve the solver (fatrop) fails, or leaves unconverged after 100 iterations, is made again by
     IPOPT from the same guess (see OCPSettings.fallback)."""
@@ -545,6 +549,27 @@ def _reflex_vertex(pts: tuple[Point, ...]) -> int | None:
     return None
 
 
+SOLVERS = ("auto", "ipopt", "fatrop", "rti")
+"""``planner.solver``'s values."""
+RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct"})}
+"""Per vessel model, the planning methods whose OCPs ``planner.solver = "auto"`` solves by real-time iterations.
+Measured (issue 15): milliAmpere direct replans in 7.9 ms median against IPOPT's 73 ms, and its shipped scenarios
+dock alike (open harbor 202.8 s against 203.1 s, thrusters and wind 214.1 s against 214.7 s, clearances equal).
+Method A is not here: with RTI it docks on all 50 seeded harbors of ``berth bench`` (10 per class, 0 collisions),
+but on ``milliampere_partial_map`` its plan after the waypoint switch backs the hull through the 3 m gap and the
+tracked hull touches the obstacle, where IPOPT's plan turns first (both are local optima of the same OCP). The
+Northern Clipper is not here: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``)."""
+
+
+def solver_for(planner_cfg: PlannerConfig, vessel: str, method: str | None = None) -> str:
+    """The solver ``planner_cfg.solver`` means for ``method`` (default: the scenario's; the hybrid's A and B each
+    ask for their own) of vessel model ``vessel``: ``auto`` resolved by ``RTI_BY_DEFAULT``, any other value as
+    it is."""
+    if planner_cfg.solver != "auto":
+        return planner_cfg.solver
+    return "rti" if (method or planner_cfg.method) in RTI_BY_DEFAULT.get(vessel, frozenset()) else "ipopt"
+
+
 def _hull_at(vertices, pose: Pose):
     from shapely.geometry import Polygon
 
@@ -600,13 +625,14 @@ def _validate(sc: Scenario) -> Scenario:
         if port.factor is not None and port.factor == 0:
             raise ScenarioError(f"{src}: vessel.ports.{role}.factor must not be 0 (SI = factor * value + offset)")
     _choice(src, "planner.method", sc.planner.method, METHODS)
-    _choice(src, "planner.solver", sc.planner.solver, ("ipopt", "fatrop", "rti"))
+    _choice(src, "planner.solver", sc.planner.solver, SOLVERS)
     _choice(src, "planner.warm_start", sc.planner.warm_start, ("auto", "primal", "primal_dual"))
     _choice(src, "planner.fallback_solver", sc.planner.fallback_solver, ("none", "ipopt"))
-    if sc.planner.fallback_solver == "ipopt" and sc.planner.solver == "ipopt":
+    if sc.planner.fallback_solver == "ipopt" and solver_for(sc.planner, sc.vessel.model) == "ipopt":
+        given = "" if sc.planner.solver == "ipopt" else f" (what 'auto' means for method {sc.planner.method!r})"
         raise ScenarioError(f"{src}: planner.fallback_solver = 'ipopt' follows a faster solver that failed; with "
-                            "planner.solver = 'ipopt' it would repeat the same solve: set planner.solver = 'fatrop' "
-                            "or drop fallback_solver")
+                            f"planner.solver = 'ipopt'{given} it would repeat the same solve: set planner.solver = "
+                            "'fatrop' or 'rti', or drop fallback_solver")
     _choice(src, "control.mode", sc.control.mode, CONTROL_MODES)
     _choice(src, "run.pace", sc.run.pace, PACES)
     _choice(src, "run.plant", sc.run.plant, PLANT_PLACES)

@@ -33,7 +33,8 @@ def test_milliampere_docks_closed_loop(milli_dock):
     assert s["method"] == "direct" and s["dock_time_s"] > 0
     pl = s["planner"]
     assert pl["solves"] >= s["dock_time_s"] // 10 and pl["failures"] == 0
-    assert pl["linear_solver"] == "mumps"
+    # planner.solver = "auto": real-time iterations for the milliAmpere's direct method (RTI_BY_DEFAULT)
+    assert pl["solver"] == ["rti"] and pl["linear_solver"] == "hpipm (QP)"
     assert pl["solve_time_s"]["median"] > 0 and pl["iterations"]["max"] >= 1
     pids = {p["role"]: p["pid"] for p in s["participants"]}
     assert set(pids) == {"orchestrator", "controller", "planner"} and len(set(pids.values())) == 3

@@ -81,8 +81,15 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp():
     with pytest.raises(ScenarioError, match=r"planner\.fallback_solver = 'mumps' is not one of 'none', 'ipopt'"):
         scenario_from_dict(data)
     data["planner"]["fallback_solver"] = "ipopt"
+    data["planner"]["solver"] = "ipopt"
     with pytest.raises(ScenarioError, match="set planner.solver = 'fatrop'"):
         scenario_from_dict(data)
+    data["planner"]["solver"] = "auto"
+    assert ocp_settings(scenario_from_dict(data).planner, 4, vessel="milliampere").solver == "rti"  # auto: rti
+    data["planner"]["method"] = "A"
+    with pytest.raises(ScenarioError, match=r"planner.solver = 'ipopt' \(what 'auto' means for method 'A'\)"):
+        scenario_from_dict(data)
+    data["planner"]["method"] = "direct"
     data["planner"]["solver"] = "fatrop"
     st = ocp_settings(scenario_from_dict(data).planner, 4)
     assert st.solver == "fatrop" and st.fallback == "ipopt"

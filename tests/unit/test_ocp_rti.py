@@ -177,7 +177,7 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp(problem):
             "harbor": {"polygon": [list(p) for p in raw.harbor.polygon]},
             "start": {"pose": list(raw.start.pose)}, "dock": {"pose": list(raw.dock.pose)},
             "planner": {"method": "direct", "solver": "sqp"}}
-    with pytest.raises(ScenarioError, match=r"planner\.solver = 'sqp' is not one of 'ipopt', 'fatrop', 'rti'"):
+    with pytest.raises(ScenarioError, match=r"planner\.solver = 'sqp' is not one of 'auto', 'ipopt', 'fatrop', 'rti'"):
         scenario_from_dict(data)
     data["planner"]["solver"] = "rti"
     for method in ("direct", "A", "B", "hybrid"):
@@ -185,7 +185,30 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp(problem):
         assert ocp_settings(scenario_from_dict(data).planner, 4).solver == "rti"
     model, base, *_ = problem
     assert isinstance(docking_ocp(model, dataclasses.replace(base, solver="ipopt")), DockingOCP)
+    assert isinstance(docking_ocp(model, dataclasses.replace(base, solver="rti")), RTIDockingOCP)
     assert not isinstance(docking_ocp(model, dataclasses.replace(base, solver="ipopt")), RTIDockingOCP)
+
+
+def test_auto_is_rti_where_it_was_measured_to_dock_as_ipopt_does_and_ipopt_elsewhere():
+    """``planner.solver = "auto"`` (the default): the milliAmpere's method direct by RTI; its A (the partial-map
+    contact), B, the hybrid's two and every Northern Clipper method by IPOPT; a value given is kept. The methods read
+    it where they build their OCPs (``ocp_settings(..., vessel=, method=)``)."""
+    from messages.scenario import PlannerConfig, solver_for
+    from planner.registry import make_method
+    from planner.ocp.models import planning_model
+
+    auto = PlannerConfig(method="direct")
+    assert auto.solver == "auto"
+    assert solver_for(auto, "milliampere") == "rti"
+    assert [solver_for(auto, "milliampere", m) for m in ("A", "B")] == ["ipopt", "ipopt"]
+    assert solver_for(auto, "northern_clipper") == "ipopt" and solver_for(auto, "") == "ipopt"
+    for given in ("ipopt", "fatrop", "rti"):
+        assert solver_for(dataclasses.replace(auto, solver=given), "northern_clipper", "B") == given
+    sc = load_scenario(OPEN_HARBOR)
+    assert sc.planner.solver == "auto"
+    assert isinstance(make_method(sc, planning_model(sc.vessel.model)).ocp, RTIDockingOCP)
+    ipopt = dataclasses.replace(sc, planner=dataclasses.replace(sc.planner, solver="ipopt"))
+    assert not isinstance(make_method(ipopt, planning_model(sc.vessel.model)).ocp, RTIDockingOCP)
 
 
 @pytest.mark.integration
