@@ -198,6 +198,9 @@ class Objective(Protocol):
     def slack_weight(self, w: ca.SX) -> ca.SX:
         """k_s, the cost per metre of slack per second."""
 
+    # Optional: ``presolve_weights(weights) -> weights | None``, the weights of a first, easier solve from a guess
+    # (``OCPSettings.rank_presolve``); None: no such solve.
+
 
 class _WeightedObjective:
     weights_type: type = object
@@ -261,6 +264,12 @@ class QuadraticRankObjective(_WeightedObjective):
 
     def slack_weight(self, w):
         return w[9]
+
+    def presolve_weights(self, weights: QuadraticWeights | None = None) -> QuadraticWeights | None:
+        """The weights without the rank penalty (rho = 0), for the presolve of ``OCPSettings.rank_presolve``; None
+        when rho is 0 already (nothing to take out)."""
+        w = self.weights if weights is None else weights
+        return dataclasses.replace(w, rho=0.0) if w.rho > 0 else None
 
 
 def default_objective(model: PlanningModel) -> Objective:
@@ -636,6 +645,17 @@ class OCPSettings:
     without a previous plan of this OCP, or shifted by a fraction of an interval, runs the cold solver."""
     warm_mu_init: float = 1e-4
     """The barrier parameter a 'primal_dual' warm start begins with (IPOPT and fatrop ``mu_init``)."""
+    rank_presolve: bool = True
+    """IPOPT only, objectives with a rank penalty (the Northern Clipper's, eq. 3.2.31, rho > 0): a solve from a
+    guess (no previous plan of this OCP to start from: an open-loop segment, a first plan) is made in two, first
+    without the penalty (rho = 0) from the guess, then with it from that optimum, primal-dual (IPOPT
+    ``warm_start_init_point``, ``mu_init`` ``warm_mu_init``). The penalty rho / (eps + det(T W^-1 T^T)) is tiny
+    (~5e-3 per second at rest against an objective of ~1e6) but a barrier-like, strongly nonconvex function of
+    the azimuth angles, and IPOPT spends most of a cold solve's iterations on it. Measured (issue 15, the
+    Clipper's open-loop plans, scenarios/clipper_obstacles_open_loop.toml): method A's three segments 100, 77 and
+    169 iterations become 90+29, 31+11 and 30+14, method B's first solve 310 becomes 143+3; the optima are other
+    local optima of the same problem (objectives -0.5 % to +0.8 %). If either solve fails, the plain solve from
+    the guess follows (its time and iterations count too). False: the plain solve only."""
     fallback: str = "none"
     """'ipopt': when the solver (fatrop) fails or stops at ``fallback_after`` iterations, the same solve is
     made again by IPOPT (MUMPS) from the same guess, cold, and its result is the plan ('none': the failure is
@@ -1198,6 +1218,11 @@ class DockingOCP:
         nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
         self._solver, self.linear_solver = self._make_solver(nlp, eq)
         self._warm_solver = self._make_solver(nlp, eq, warm=True)[0] if st.warm_start == "primal_dual" else None
+        self._presolve_solver = None
+        """The solver of a presolved solve's second stage (``OCPSettings.rank_presolve``), or None: no presolve."""
+        if st.rank_presolve and st.solver == "ipopt" and hasattr(self.objective, "presolve_weights") \
+                and self.objective.presolve_weights() is not None:
+            self._presolve_solver = self._warm_solver or self._make_solver(nlp, eq, warm=True)[0]
         self._fallback = None
         if st.fallback == "ipopt":
             self._fallback, self.fallback_linear_solver = self._make_solver(nlp, eq, kind="ipopt")
@@ -1369,25 +1394,52 @@ class DockingOCP:
             args["lam_x0"], args["lam_g0"] = duals
         self._last_solver = solver
 
+        spent, spent_iters, note = 0.0, 0, ""
+        pre_w = self.objective.presolve_weights(weights) if self._presolve_solver is not None and warm == "cold" \
+            else None
+        if pre_w is not None:
+            first = self._call(self._solver, {**args, "p": self.parameters(goal, pre_w, **spatial)}, w0)
+            spent, spent_iters = first[6], first[7]
+            if first[4]:
+                self._last_solver = self._presolve_solver
+                second = self._call(self._presolve_solver, {**args, "x0": first[0], "lam_x0": first[1],
+                                                            "lam_g0": first[2]}, w0)
+                spent, spent_iters = spent + second[6], spent_iters + second[7]
+                if second[4]:
+                    wopt, lam_x, lam_g, f, success, status, _, _, stats = second
+                    res = self._result(wopt, f, success, status, stats, spent, goal, t0)
+                    return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm, iterations=spent_iters)
+                note = f" (after a failed presolve: {second[5]} with the rank penalty)"
+            else:
+                note = f" (after a failed presolve: {first[5]} without the rank penalty)"
+            self._last_solver = solver
+        wopt, lam_x, lam_g, f, success, status, elapsed, iters, stats = self._call(solver, args, w0)
+        res = self._result(wopt, f, success, status + note, stats, spent + elapsed, goal, t0)
+        res = dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
+        if pre_w is not None:
+            res = dataclasses.replace(res, iterations=spent_iters + iters)
+        if not success and self._fallback is not None:
+            res = self._solve_fallback(res, args, goal, t0)
+        return res
+
+    def _call(self, solver, args: dict, w0: np.ndarray):
+        """One solver call: (w, lam_x, lam_g, f, success, status, wall time s, iterations, stats); an evaluation
+        error inside the solver is reported like any failure, with ``w0`` as the iterate."""
         t_start = time.perf_counter()
         lam_x = lam_g = None
         try:
             sol = solver(**args)
             stats = solver.stats()
             # IPOPT may end a hair outside the bounds (bound_relax_factor); the plan must honour them.
-            wopt = np.clip(np.array(sol["x"]).ravel(), lbw, ubw)
+            wopt = np.clip(np.array(sol["x"]).ravel(), args["lbx"], args["ubx"])
             lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
             f = float(sol["f"])
             success, status = bool(stats.get("success", False)), self._status(stats)
-        except RuntimeError as exc:  # an evaluation error inside the solver: report it like any failure
+        except RuntimeError as exc:
             stats, wopt, f = {}, w0, math.nan
             success, status = False, f"solver_exception: {exc}"
         elapsed = time.perf_counter() - t_start
-        res = self._result(wopt, f, success, status, stats, elapsed, goal, t0)
-        res = dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
-        if not success and self._fallback is not None:
-            res = self._solve_fallback(res, args, goal, t0)
-        return res
+        return wopt, lam_x, lam_g, f, success, status, elapsed, max(0, int(stats.get("iter_count", -1))), stats
 
     def _solve_fallback(self, first: OCPResult, args: dict, goal, t0: float) -> OCPResult:
         """IPOPT, cold, from the guess the failed solve started from; the time and iterations of both count."""
