@@ -87,6 +87,14 @@ SOLVERS = ("ipopt", "fatrop", "rti")
 QP_SOLVERS = ("hpipm", "osqp", "qpoases", "daqp", "proxqp", "qrqp")
 WARM_STARTS = ("primal", "primal_dual")
 FALLBACKS = ("none", "ipopt")
+PRESOLVE_PUSH = 0.5
+"""How far into its range a variable at a bound of the guess starts the presolve (``OCPSettings.rank_presolve``):
+the azimuth thrusts, 0 in every guess, start at half their range (the azimuth angles of a thruster without
+thrust are a flat direction of the NLP). Measured on 16 cold Clipper solves (method A's segments and B's first
+plans from four start poses, the open harbor's first plan), presolve and final solve together, with IPOPT's own
+``bound_push`` = ``bound_frac`` at 0.01 (its default) 1,457 iterations in all, 0.05 1,123, 0.1 929, 0.2 1,031,
+0.3 1,048, 0.4 877, 0.5 773; this push at 0.5 (the same rule on the guess) 905. The counts of single solves move
+by tens of iterations with the initial point's last digits (nonconvex), so only the trend counts."""
 SCHEMES = ("legendre", "radau")
 
 
@@ -647,15 +655,17 @@ class OCPSettings:
     """The barrier parameter a 'primal_dual' warm start begins with (IPOPT and fatrop ``mu_init``)."""
     rank_presolve: bool = True
     """IPOPT only, objectives with a rank penalty (the Northern Clipper's, eq. 3.2.31, rho > 0): a solve from a
-    guess (no previous plan of this OCP to start from: an open-loop segment, a first plan) is made in two, first
-    without the penalty (rho = 0) from the guess, then with it from that optimum, primal-dual (IPOPT
-    ``warm_start_init_point``, ``mu_init`` ``warm_mu_init``). The penalty rho / (eps + det(T W^-1 T^T)) is tiny
-    (~5e-3 per second at rest against an objective of ~1e6) but a barrier-like, strongly nonconvex function of
-    the azimuth angles, and IPOPT spends most of a cold solve's iterations on it. Measured (issue 15, the
-    Clipper's open-loop plans, scenarios/clipper_obstacles_open_loop.toml): method A's three segments 100, 77 and
-    169 iterations become 90+29, 31+11 and 30+14, method B's first solve 310 becomes 143+3; the optima are other
-    local optima of the same problem (objectives -0.5 % to +0.8 %). If either solve fails, the plain solve from
-    the guess follows (its time and iterations count too). False: the plain solve only."""
+    guess (no previous plan of this OCP to start from: an open-loop segment, a first plan) is made in two: a
+    presolve without the penalty (rho = 0) from the guess with the variables at a bound pushed into their range
+    (``PRESOLVE_PUSH``), then the solve with it from that optimum, primal-dual (IPOPT ``warm_start_init_point``,
+    the solver of 'primal_dual'). The penalty rho / (eps + det(T W^-1 T^T)) is tiny (~5e-3 per second at rest
+    against an objective of ~1e6) but a barrier-like, strongly nonconvex function of the azimuth angles; and a
+    guess's zero azimuth thrusts sit on their bound, where the azimuth angles do nothing. Measured (issue 15) on 16
+    cold Clipper solves (see ``PRESOLVE_PUSH``): 2,993 iterations in all -> 1,457 with the presolve, 905 with the
+    push too (CPU 19.5 -> 3.7 s; each solve 26-120 iterations, before 46-372); the final solve takes 3-29 of
+    them. The optima found are other local optima of the same problem (objectives within -0.5 % to +0.8 % on
+    method A's segments). If either stage fails, the plain solve from the guess follows (all the time and
+    iterations count). False: the plain solve only."""
     fallback: str = "none"
     """'ipopt': when the solver (fatrop) fails or stops at ``fallback_after`` iterations, the same solve is
     made again by IPOPT (MUMPS) from the same guess, cold, and its result is the plan ('none': the failure is
@@ -838,6 +848,18 @@ class OCPResult:
         basis = _lagrange_basis(self.tau_root, tau)  # (len, d+1)
         nodes = np.concatenate([self.x[:-1, None, :], self.xc], axis=1)  # (N, d+1, nx)
         return np.einsum("ij,ijk->ik", basis, nodes[k])
+
+
+def _push_from_bounds(w: np.ndarray, lb: np.ndarray, ub: np.ndarray, k: float) -> np.ndarray:
+    """``w`` moved into [lb + p_l, ub - p_u], p_l = min(k max(1, |lb|), k (ub - lb)) (p_u alike): IPOPT's push of
+    the initial point (``bound_push`` = ``bound_frac`` = k; Waechter and Biegler 2006, sec. 3.6) with a larger k
+    than IPOPT's 0.01, for one solve, without another solver instance. Fixed variables (lb = ub) stay."""
+    lo_f, hi_f = np.isfinite(lb), np.isfinite(ub)
+    width = np.where(lo_f & hi_f, ub - lb, np.inf)
+    with np.errstate(invalid="ignore"):  # inf - inf where a side is unbounded; np.where drops those
+        lo = np.where(lo_f, lb + np.minimum(k * np.maximum(1.0, np.abs(lb)), k * width), -np.inf)
+        hi = np.where(hi_f, ub - np.minimum(k * np.maximum(1.0, np.abs(ub)), k * width), np.inf)
+    return np.where(width > 0, np.clip(w, lo, np.maximum(lo, hi)), w)
 
 
 def _lagrange_basis(roots: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -1398,7 +1420,8 @@ class DockingOCP:
         pre_w = self.objective.presolve_weights(weights) if self._presolve_solver is not None and warm == "cold" \
             else None
         if pre_w is not None:
-            first = self._call(self._solver, {**args, "p": self.parameters(goal, pre_w, **spatial)}, w0)
+            first = self._call(solver, {**args, "x0": _push_from_bounds(w0, lbw, ubw, PRESOLVE_PUSH),
+                                        "p": self.parameters(goal, pre_w, **spatial)}, w0)
             spent, spent_iters = first[6], first[7]
             if first[4]:
                 self._last_solver = self._presolve_solver
