@@ -223,8 +223,13 @@ def _solver_tap() -> Iterator[list[_SolveStats]]:
 
     def record(self, res):
         solver = getattr(self, "_last_solver", getattr(self, "_solver", None))  # the instance that ran
+        calls = getattr(self, "_solve_stats", None)  # DockingOCP: every call of the solve (a Clipper presolve: 2)
         try:
-            ev = _eval_seconds(solver.stats()) if solver is not None else None
+            if calls:
+                evs = [_eval_seconds(st) for st in calls]
+                ev = None if None in evs else sum(evs)
+            else:
+                ev = _eval_seconds(solver.stats()) if solver is not None else None
         except Exception:  # a solver without statistics: the breakdown says "-"
             ev = None
         size = (int(getattr(self, "n_variables", 0) or 0), int(getattr(self, "n_constraints", 0) or 0))

@@ -1417,6 +1417,8 @@ class DockingOCP:
         self._last_solver = solver
 
         spent, spent_iters, note = 0.0, 0, ""
+        self._solve_stats: list[dict] = []
+        """The statistics of every solver call of the last solve (a presolved one makes two or three)."""
         pre_w = self.objective.presolve_weights(weights) if self._presolve_solver is not None and warm == "cold" \
             else None
         if pre_w is not None:
@@ -1462,6 +1464,7 @@ class DockingOCP:
             stats, wopt, f = {}, w0, math.nan
             success, status = False, f"solver_exception: {exc}"
         elapsed = time.perf_counter() - t_start
+        self._solve_stats.append(stats)
         return wopt, lam_x, lam_g, f, success, status, elapsed, max(0, int(stats.get("iter_count", -1))), stats
 
     def _solve_fallback(self, first: OCPResult, args: dict, goal, t0: float) -> OCPResult:
@@ -1473,6 +1476,7 @@ class DockingOCP:
         try:
             sol = self._fallback(**args)
             stats = self._fallback.stats()
+            self._solve_stats.append(stats)
             wopt = np.clip(np.array(sol["x"]).ravel(), args["lbx"], args["ubx"])
             lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
             f = float(sol["f"])
