@@ -18,6 +18,9 @@ moving obstacles: an ellipse whose centre is a parameter at every interval bound
 obstacle where it will be at t0 + k h) and the initial guess (``line_guess``, ``hold_guess``,
 ``initial_guess_from_path``, ``shift``).
 
+A Northern Clipper solve from a guess is first presolved without the rank penalty (``OCPSettings.rank_presolve``:
+IPOPT needs ~3x fewer iterations in all).
+
 Everything that changes between replans is a parameter of one compiled NLP: the initial state (through the
 variable bounds), the goal pose, the weights, the polygon (padded to ``max_halfspaces`` rows, padding rows
 0 p <= 1) and the ellipses (padded to ``max_ellipses``, padding inactive). Half-space rows are normalised to
@@ -630,13 +633,14 @@ class OCPSettings:
     3.6 m off the quay at 3.4 m/s infeasible, the ship ashore 1.2 s later)."""
     solver: str = "ipopt"
     """'ipopt' (MUMPS, AMD ordering; the default: converges on every case tried, detects infeasibility),
-    'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried and needs
+    'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried (as the
+    ``rank_presolve`` too: 9 of 16 cold solves stopped at 300 iterations) and needs
     100+ iterations on some milliAmpere ones; see ``benchmarks/bench_ocp.py``) or 'rti' (real-time iterations
     on an RK4 multiple-shooting transcription, ``planner.ocp.rti.RTIDockingOCP``; build it with
     ``planner.ocp.rti.docking_ocp``)."""
     max_iter: int = 1000
-    """Iteration limit. milliAmpere needs ~10-60 iterations; the Northern Clipper 100-370 (nonconvex thrust
-    allocation T(alpha) f)."""
+    """Iteration limit. milliAmpere needs ~10-60 iterations; the Northern Clipper 26-120 from a guess with the
+    ``rank_presolve`` (46-370 without; nonconvex thrust allocation T(alpha) f)."""
     max_cpu_time_s: float = 20.0
     """IPOPT CPU-time limit (s); fatrop has none and stops at ``max_iter``."""
     tol: float = 1e-6
