@@ -18,6 +18,9 @@ moving obstacles: an ellipse whose centre is a parameter at every interval bound
 obstacle where it will be at t0 + k h) and the initial guess (``line_guess``, ``hold_guess``,
 ``initial_guess_from_path``, ``shift``).
 
+A Northern Clipper solve from a guess is first presolved without the rank penalty (``OCPSettings.rank_presolve``:
+IPOPT needs ~3x fewer iterations in all).
+
 Everything that changes between replans is a parameter of one compiled NLP: the initial state (through the
 variable bounds), the goal pose, the weights, the polygon (padded to ``max_halfspaces`` rows, padding rows
 0 p <= 1) and the ellipses (padded to ``max_ellipses``, padding inactive). Half-space rows are normalised to
@@ -87,6 +90,14 @@ SOLVERS = ("ipopt", "fatrop", "rti")
 QP_SOLVERS = ("hpipm", "osqp", "qpoases", "daqp", "proxqp", "qrqp")
 WARM_STARTS = ("primal", "primal_dual")
 FALLBACKS = ("none", "ipopt")
+PRESOLVE_PUSH = 0.5
+"""How far into its range a variable at a bound of the guess starts the presolve (``OCPSettings.rank_presolve``):
+the azimuth thrusts, 0 in every guess, start at half their range (the azimuth angles of a thruster without
+thrust are a flat direction of the NLP). Measured on 16 cold Clipper solves (method A's segments and B's first
+plans from four start poses, the open harbor's first plan), presolve and final solve together, with IPOPT's own
+``bound_push`` = ``bound_frac`` at 0.01 (its default) 1,457 iterations in all, 0.05 1,123, 0.1 929, 0.2 1,031,
+0.3 1,048, 0.4 877, 0.5 773; this push at 0.5 (the same rule on the guess) 905. The counts of single solves move
+by tens of iterations with the initial point's last digits (nonconvex), so only the trend counts."""
 SCHEMES = ("legendre", "radau")
 
 
@@ -198,6 +209,9 @@ class Objective(Protocol):
     def slack_weight(self, w: ca.SX) -> ca.SX:
         """k_s, the cost per metre of slack per second."""
 
+    # Optional: ``presolve_weights(weights) -> weights | None``, the weights of a first, easier solve from a guess
+    # (``OCPSettings.rank_presolve``); None: no such solve.
+
 
 class _WeightedObjective:
     weights_type: type = object
@@ -261,6 +275,12 @@ class QuadraticRankObjective(_WeightedObjective):
 
     def slack_weight(self, w):
         return w[9]
+
+    def presolve_weights(self, weights: QuadraticWeights | None = None) -> QuadraticWeights | None:
+        """The weights without the rank penalty (rho = 0), for the presolve of ``OCPSettings.rank_presolve``; None
+        when rho is 0 already (nothing to take out)."""
+        w = self.weights if weights is None else weights
+        return dataclasses.replace(w, rho=0.0) if w.rho > 0 else None
 
 
 def default_objective(model: PlanningModel) -> Objective:
@@ -613,13 +633,14 @@ class OCPSettings:
     3.6 m off the quay at 3.4 m/s infeasible, the ship ashore 1.2 s later)."""
     solver: str = "ipopt"
     """'ipopt' (MUMPS, AMD ordering; the default: converges on every case tried, detects infeasibility),
-    'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried and needs
+    'fatrop' (~2x faster on milliAmpere with 16 rows, but failed every Northern Clipper case tried (as the
+    ``rank_presolve`` too: 9 of 16 cold solves stopped at 300 iterations) and needs
     100+ iterations on some milliAmpere ones; see ``benchmarks/bench_ocp.py``) or 'rti' (real-time iterations
     on an RK4 multiple-shooting transcription, ``planner.ocp.rti.RTIDockingOCP``; build it with
     ``planner.ocp.rti.docking_ocp``)."""
     max_iter: int = 1000
-    """Iteration limit. milliAmpere needs ~10-60 iterations; the Northern Clipper 100-370 (nonconvex thrust
-    allocation T(alpha) f)."""
+    """Iteration limit. milliAmpere needs ~10-60 iterations; the Northern Clipper 26-120 from a guess with the
+    ``rank_presolve`` (46-370 without; nonconvex thrust allocation T(alpha) f)."""
     max_cpu_time_s: float = 20.0
     """IPOPT CPU-time limit (s); fatrop has none and stops at ``max_iter``."""
     tol: float = 1e-6
@@ -636,6 +657,19 @@ class OCPSettings:
     without a previous plan of this OCP, or shifted by a fraction of an interval, runs the cold solver."""
     warm_mu_init: float = 1e-4
     """The barrier parameter a 'primal_dual' warm start begins with (IPOPT and fatrop ``mu_init``)."""
+    rank_presolve: bool = True
+    """IPOPT only, objectives with a rank penalty (the Northern Clipper's, eq. 3.2.31, rho > 0): a solve from a
+    guess (no previous plan of this OCP to start from: an open-loop segment, a first plan) is made in two: a
+    presolve without the penalty (rho = 0) from the guess with the variables at a bound pushed into their range
+    (``PRESOLVE_PUSH``), then the solve with it from that optimum, primal-dual (IPOPT ``warm_start_init_point``,
+    the solver of 'primal_dual'). The penalty rho / (eps + det(T W^-1 T^T)) is tiny (~5e-3 per second at rest
+    against an objective of ~1e6) but a barrier-like, strongly nonconvex function of the azimuth angles; and a
+    guess's zero azimuth thrusts sit on their bound, where the azimuth angles do nothing. Measured (issue 15) on 16
+    cold Clipper solves (see ``PRESOLVE_PUSH``): 2,993 iterations in all -> 1,457 with the presolve, 905 with the
+    push too (CPU 19.5 -> 3.7 s; each solve 26-120 iterations, before 46-372); the final solve takes 3-29 of
+    them. The optima found are other local optima of the same problem (objectives within -0.5 % to +0.8 % on
+    method A's segments). If either stage fails, the plain solve from the guess follows (all the time and
+    iterations count). False: the plain solve only."""
     fallback: str = "none"
     """'ipopt': when the solver (fatrop) fails or stops at ``fallback_after`` iterations, the same solve is
     made again by IPOPT (MUMPS) from the same guess, cold, and its result is the plan ('none': the failure is
@@ -818,6 +852,18 @@ class OCPResult:
         basis = _lagrange_basis(self.tau_root, tau)  # (len, d+1)
         nodes = np.concatenate([self.x[:-1, None, :], self.xc], axis=1)  # (N, d+1, nx)
         return np.einsum("ij,ijk->ik", basis, nodes[k])
+
+
+def _push_from_bounds(w: np.ndarray, lb: np.ndarray, ub: np.ndarray, k: float) -> np.ndarray:
+    """``w`` moved into [lb + p_l, ub - p_u], p_l = min(k max(1, |lb|), k (ub - lb)) (p_u alike): IPOPT's push of
+    the initial point (``bound_push`` = ``bound_frac`` = k; Waechter and Biegler 2006, sec. 3.6) with a larger k
+    than IPOPT's 0.01, for one solve, without another solver instance. Fixed variables (lb = ub) stay."""
+    lo_f, hi_f = np.isfinite(lb), np.isfinite(ub)
+    width = np.where(lo_f & hi_f, ub - lb, np.inf)
+    with np.errstate(invalid="ignore"):  # inf - inf where a side is unbounded; np.where drops those
+        lo = np.where(lo_f, lb + np.minimum(k * np.maximum(1.0, np.abs(lb)), k * width), -np.inf)
+        hi = np.where(hi_f, ub - np.minimum(k * np.maximum(1.0, np.abs(ub)), k * width), np.inf)
+    return np.where(width > 0, np.clip(w, lo, np.maximum(lo, hi)), w)
 
 
 def _lagrange_basis(roots: np.ndarray, tau: np.ndarray) -> np.ndarray:
@@ -1198,6 +1244,11 @@ class DockingOCP:
         nlp = {"x": ca.vertcat(*w), "p": p, "f": J, "g": ca.vertcat(*g)}
         self._solver, self.linear_solver = self._make_solver(nlp, eq)
         self._warm_solver = self._make_solver(nlp, eq, warm=True)[0] if st.warm_start == "primal_dual" else None
+        self._presolve_solver = None
+        """The solver of a presolved solve's second stage (``OCPSettings.rank_presolve``), or None: no presolve."""
+        if st.rank_presolve and st.solver == "ipopt" and hasattr(self.objective, "presolve_weights") \
+                and self.objective.presolve_weights() is not None:
+            self._presolve_solver = self._warm_solver or self._make_solver(nlp, eq, warm=True)[0]
         self._fallback = None
         if st.fallback == "ipopt":
             self._fallback, self.fallback_linear_solver = self._make_solver(nlp, eq, kind="ipopt")
@@ -1369,25 +1420,56 @@ class DockingOCP:
             args["lam_x0"], args["lam_g0"] = duals
         self._last_solver = solver
 
+        spent, spent_iters, note = 0.0, 0, ""
+        self._solve_stats: list[dict] = []
+        """The statistics of every solver call of the last solve (a presolved one makes two or three)."""
+        pre_w = self.objective.presolve_weights(weights) if self._presolve_solver is not None and warm == "cold" \
+            else None
+        if pre_w is not None:
+            first = self._call(solver, {**args, "x0": _push_from_bounds(w0, lbw, ubw, PRESOLVE_PUSH),
+                                        "p": self.parameters(goal, pre_w, **spatial)}, w0)
+            spent, spent_iters = first[6], first[7]
+            if first[4]:
+                self._last_solver = self._presolve_solver
+                second = self._call(self._presolve_solver, {**args, "x0": first[0], "lam_x0": first[1],
+                                                            "lam_g0": first[2]}, w0)
+                spent, spent_iters = spent + second[6], spent_iters + second[7]
+                if second[4]:
+                    wopt, lam_x, lam_g, f, success, status, _, _, stats = second
+                    res = self._result(wopt, f, success, status, stats, spent, goal, t0)
+                    return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm, iterations=spent_iters)
+                note = f" (after a failed presolve: {second[5]} with the rank penalty)"
+            else:
+                note = f" (after a failed presolve: {first[5]} without the rank penalty)"
+            self._last_solver = solver
+        wopt, lam_x, lam_g, f, success, status, elapsed, iters, stats = self._call(solver, args, w0)
+        res = self._result(wopt, f, success, status + note, stats, spent + elapsed, goal, t0)
+        res = dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
+        if pre_w is not None:
+            res = dataclasses.replace(res, iterations=spent_iters + iters)
+        if not success and self._fallback is not None:
+            res = self._solve_fallback(res, args, goal, t0)
+        return res
+
+    def _call(self, solver, args: dict, w0: np.ndarray):
+        """One solver call: (w, lam_x, lam_g, f, success, status, wall time s, iterations, stats); an evaluation
+        error inside the solver is reported like any failure, with ``w0`` as the iterate."""
         t_start = time.perf_counter()
         lam_x = lam_g = None
         try:
             sol = solver(**args)
             stats = solver.stats()
             # IPOPT may end a hair outside the bounds (bound_relax_factor); the plan must honour them.
-            wopt = np.clip(np.array(sol["x"]).ravel(), lbw, ubw)
+            wopt = np.clip(np.array(sol["x"]).ravel(), args["lbx"], args["ubx"])
             lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
             f = float(sol["f"])
             success, status = bool(stats.get("success", False)), self._status(stats)
-        except RuntimeError as exc:  # an evaluation error inside the solver: report it like any failure
+        except RuntimeError as exc:
             stats, wopt, f = {}, w0, math.nan
             success, status = False, f"solver_exception: {exc}"
         elapsed = time.perf_counter() - t_start
-        res = self._result(wopt, f, success, status, stats, elapsed, goal, t0)
-        res = dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
-        if not success and self._fallback is not None:
-            res = self._solve_fallback(res, args, goal, t0)
-        return res
+        self._solve_stats.append(stats)
+        return wopt, lam_x, lam_g, f, success, status, elapsed, max(0, int(stats.get("iter_count", -1))), stats
 
     def _solve_fallback(self, first: OCPResult, args: dict, goal, t0: float) -> OCPResult:
         """IPOPT, cold, from the guess the failed solve started from; the time and iterations of both count."""
@@ -1398,6 +1480,7 @@ class DockingOCP:
         try:
             sol = self._fallback(**args)
             stats = self._fallback.stats()
+            self._solve_stats.append(stats)
             wopt = np.clip(np.array(sol["x"]).ravel(), args["lbx"], args["ubx"])
             lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
             f = float(sol["f"])
