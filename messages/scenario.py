@@ -561,13 +561,13 @@ tracked hull touches the obstacle, where IPOPT's plan turns first (both are loca
 Northern Clipper is not here: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``)."""
 
 
-def solver_for(planner_cfg: PlannerConfig, vessel: str, method: str | None = None) -> str:
-    """The solver ``planner_cfg.solver`` means for ``method`` (default: the scenario's; the hybrid's A and B each
-    ask for their own) of vessel model ``vessel``: ``auto`` resolved by ``RTI_BY_DEFAULT``, any other value as
-    it is."""
+def solver_for(planner_cfg: PlannerConfig, vessel: str) -> str:
+    """The solver ``planner_cfg.solver`` means for the scenario's method (the hybrid's A and B are the hybrid's, not
+    measured with RTI) on vessel model ``vessel``: ``auto`` resolved by ``RTI_BY_DEFAULT``, any other value as it
+    is."""
     if planner_cfg.solver != "auto":
         return planner_cfg.solver
-    return "rti" if (method or planner_cfg.method) in RTI_BY_DEFAULT.get(vessel, frozenset()) else "ipopt"
+    return "rti" if planner_cfg.method in RTI_BY_DEFAULT.get(vessel, frozenset()) else "ipopt"
 
 
 def _hull_at(vertices, pose: Pose):

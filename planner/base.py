@@ -72,13 +72,13 @@ class PlanningMethod(ABC):
         return hold_plan(x0, self.settings.horizon_s, self.settings.intervals, self.model, t0=t, status=status)
 
 
-def ocp_settings(planner_cfg, n_halfspaces: int, *, vessel: str = "", method: str | None = None) -> OCPSettings:
+def ocp_settings(planner_cfg, n_halfspaces: int, *, vessel: str = "") -> OCPSettings:
     """OCP settings from a scenario's [planner] section; half-space rows sized to what the method uses
-    (padding rows cost as much as real ones). ``vessel`` (the scenario's ``vessel.model``) and ``method`` (the
-    method that builds the OCP, default the scenario's) resolve ``planner.solver = "auto"``
-    (``messages.scenario.solver_for``)."""
+    (padding rows cost as much as real ones). ``vessel`` (the scenario's ``vessel.model``) and the scenario's
+    method resolve ``planner.solver = "auto"`` (``messages.scenario.solver_for``: the hybrid's A and B as the
+    hybrid)."""
     return OCPSettings(horizon_s=planner_cfg.horizon_s, intervals=planner_cfg.intervals, degree=planner_cfg.degree,
-                       solver=solver_for(planner_cfg, vessel, method), warm_start=warm_start(planner_cfg),
+                       solver=solver_for(planner_cfg, vessel), warm_start=warm_start(planner_cfg),
                        fallback=planner_cfg.fallback_solver, max_halfspaces=max(3, int(n_halfspaces)),
                        margin_m=planner_cfg.margin_m, max_iter=planner_cfg.max_iterations,
                        max_cpu_time_s=planner_cfg.max_solve_time_s, slack_max=math.inf if planner_cfg.max_slack_m is None else planner_cfg.max_slack_m,

@@ -36,8 +36,7 @@ def make_method(scenario, model: PlanningModel) -> PlanningMethod:
     if name == "direct":
         # each obstacle cut adds at most one edge to the convex set
         n_edges = len(harbor) + sum(1 for o in scenario.obstacles if o.kind == "known")
-        return DirectMethod(model, ocp_settings(scenario.planner, n_edges, vessel=scenario.vessel.model,
-                                                method="direct"), harbor)
+        return DirectMethod(model, ocp_settings(scenario.planner, n_edges, vessel=scenario.vessel.model), harbor)
     if name == "A":
         return MethodA.from_scenario(scenario, model)
     if name == "B":

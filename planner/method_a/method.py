@@ -305,7 +305,7 @@ class MethodA(PlanningMethod):
         first planning instant."""
         open_loop = scenario.control.mode == "open_loop"
         harbor = np.asarray(scenario.harbor.polygon, dtype=float)
-        settings = ocp_settings(scenario.planner, 4, vessel=scenario.vessel.model, method="A")
+        settings = ocp_settings(scenario.planner, 4, vessel=scenario.vessel.model)
         if settings.margin_m <= 0.0:
             settings = replace(settings, margin_m=default_margin(model, open_loop))
         dynamic = policy_from_scenario(scenario, model.hull)

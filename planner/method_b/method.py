@@ -230,8 +230,7 @@ class MethodB(PlanningMethod):
         pc = scenario.planner
         statics = [np.asarray(o.polygon, dtype=float) for o in scenario.obstacles if o.kind != "moving"]
         known = sum(1 for o in scenario.obstacles if o.kind == "known")
-        settings = replace(ocp_settings(pc, len(scenario.harbor.polygon), vessel=scenario.vessel.model, method="B"),
-                           max_ellipses=known)
+        settings = replace(ocp_settings(pc, len(scenario.harbor.polygon), vessel=scenario.vessel.model), max_ellipses=known)
         # Land is hard: the slack may buy off the margin, never the water's edge. B's ellipses are hard and its
         # harbor rows soft, so with unbounded slack a plan skirting an ellipse ran 14.9 m into land and the
         # vessel, tracking it, touched the shore (issue 14, milliAmpere, a wall's gap); bounded, that plan is

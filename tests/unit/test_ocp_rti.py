@@ -190,9 +190,9 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp(problem):
 
 
 def test_auto_is_rti_where_it_was_measured_to_dock_as_ipopt_does_and_ipopt_elsewhere():
-    """``planner.solver = "auto"`` (the default): the milliAmpere's method direct by RTI; its A (the partial-map
-    contact), B, the hybrid's two and every Northern Clipper method by IPOPT; a value given is kept. The methods read
-    it where they build their OCPs (``ocp_settings(..., vessel=, method=)``)."""
+    """``planner.solver = "auto"`` (the default): RTI for the milliAmpere's methods in ``RTI_BY_DEFAULT``, IPOPT for
+    its others (A: the partial-map contact; the hybrid, never measured with RTI) and every Northern Clipper method; a
+    value given is kept. The methods read it where they build their OCPs (``ocp_settings(..., vessel=)``)."""
     from messages.scenario import PlannerConfig, solver_for
     from planner.registry import make_method
     from planner.ocp.models import planning_model
@@ -200,10 +200,11 @@ def test_auto_is_rti_where_it_was_measured_to_dock_as_ipopt_does_and_ipopt_elsew
     auto = PlannerConfig(method="direct")
     assert auto.solver == "auto"
     assert solver_for(auto, "milliampere") == "rti"
-    assert [solver_for(auto, "milliampere", m) for m in ("A", "B")] == ["ipopt", "ipopt"]
+    assert solver_for(dataclasses.replace(auto, method="A"), "milliampere") == "ipopt"
+    assert solver_for(dataclasses.replace(auto, method="hybrid"), "milliampere") == "ipopt"
     assert solver_for(auto, "northern_clipper") == "ipopt" and solver_for(auto, "") == "ipopt"
     for given in ("ipopt", "fatrop", "rti"):
-        assert solver_for(dataclasses.replace(auto, solver=given), "northern_clipper", "B") == given
+        assert solver_for(dataclasses.replace(auto, solver=given, method="B"), "northern_clipper") == given
     sc = load_scenario(OPEN_HARBOR)
     assert sc.planner.solver == "auto"
     assert isinstance(make_method(sc, planning_model(sc.vessel.model)).ocp, RTIDockingOCP)
