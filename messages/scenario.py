@@ -557,8 +557,11 @@ Measured (issue 15): milliAmpere direct replans in 7.9 ms median against IPOPT's
 dock alike (open harbor 202.8 s against 203.1 s, thrusters and wind 214.1 s against 214.7 s, clearances equal).
 Method A is not here: with RTI it docks on all 50 seeded harbors of ``berth bench`` (10 per class, 0 collisions),
 but on ``milliampere_partial_map`` its plan after the waypoint switch backs the hull through the 3 m gap and the
-tracked hull touches the obstacle, where IPOPT's plan turns first (both are local optima of the same OCP). The
-Northern Clipper is not here: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``)."""
+tracked hull touches the obstacle, where IPOPT's plan turns first (both are local optima of the same OCP). Method
+B is not here: with RTI it docks on the 27 seeded harbors it finished (0 collisions), but on cluttered 7 its planner
+spent over 10 minutes of CPU in one planning instant (first plans falling back to IPOPT on the shooting NLP with all
+18 ellipses), where B with IPOPT docks. The hybrid was not measured with RTI. The Northern Clipper is not here: its
+RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``)."""
 
 
 def solver_for(planner_cfg: PlannerConfig, vessel: str) -> str:
