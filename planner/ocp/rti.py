@@ -432,7 +432,7 @@ class RTIDockingOCP(DockingOCP):
         t_start = time.perf_counter()
         z, lam_x, lam_g = z0, *(lam if lam is not None else (None, None))
         ok, status, it, viol = False, "", 0, math.inf
-        for it in range(1, st.rti_iterations + 1):
+        for it in range(1, min(st.rti_iterations, st.max_iter) + 1):
             z, lam_x, lam_g, ok, status = self._qp_step(z, p, lbw, ubw, lam_x, lam_g)
             if not ok:
                 break
@@ -455,8 +455,9 @@ class RTIDockingOCP(DockingOCP):
 
     def _first(self, z0, p, lbw, ubw, goal, t0, warm_start) -> OCPResult:
         """A plan with no previous plan of this OCP to continue: up to ``rti_first_iterations`` full-step SQP
-        iterations from the guess, taken when the objective has settled (relative change < 1e-4) with the violation
-        within ``rti_tol``; otherwise IPOPT from the same guess, to convergence (both times counted)."""
+        iterations from the guess (never more than ``max_iter``, the scenario's ``planner.max_iterations``), taken
+        when the objective has settled (relative change < 1e-4) with the violation within ``rti_tol``; otherwise
+        IPOPT from the same guess, to convergence or its own ``max_iter`` (both times counted)."""
         st = self.settings
         warm = "primal" if isinstance(warm_start, OCPResult) or getattr(warm_start, "source", None) is not None \
             else "cold"
@@ -465,7 +466,7 @@ class RTIDockingOCP(DockingOCP):
         status = "no SQP iterations (rti_first_iterations = 0)"
         self._last_solver = self._qp
         trust, v_prev = st.rti_heading_step, math.inf
-        for it in range(1, st.rti_first_iterations + 1):
+        for it in range(1, min(st.rti_first_iterations, st.max_iter) + 1):
             z, lam_x, lam_g, ok, status = self._qp_step(z, p, lbw, ubw, lam_x, lam_g, trust)
             if not ok:
                 break
