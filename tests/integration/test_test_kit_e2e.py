@@ -90,7 +90,9 @@ def test_miswired_plant_fails_saying_what_and_where_and_keeps_its_run(tmp_path):
     assert re.search(r"\b2 failed\b", out), out[-2000:]
     what = re.findall(r"^E +AssertionError: hull crossed into land \(the harbor boundary\) at t = ([\d.]+) s, "
                       r"vessel at x [\d.-]+ m, y [\d.-]+ m, heading \d+ deg", out, re.M)
-    assert len(what) == 2 and all(0 < float(t) < 60 for t in what), out[-4000:]
+    # ashore within two minutes, far inside the scenario's 500 s (the direct method by RTI, its default: 76 s; by
+    # IPOPT before 60 s)
+    assert len(what) == 2 and all(0 < float(t) < 120 for t in what), out[-4000:]
     kept = re.findall(r"run folder \(kept\): (\S+)", out)
     assert len(kept) == 2
     for d in map(Path, kept):
