@@ -34,6 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -152,6 +153,19 @@ def _echo_zenoh(endpoint: str) -> None:
                 return
 
 
+def _timed(trip: Callable[[int], None], n: int, warm: int = 20) -> tuple[list[float], float]:
+    """The wall time of each of ``n`` calls ``trip(k)`` after ``warm`` untimed ones, and their CPU time in all."""
+    times: list[float] = []
+    for k in range(warm + n):
+        if k == warm:
+            cpu0 = time.process_time()
+        a = time.perf_counter()
+        trip(k)
+        if k >= warm:
+            times.append(time.perf_counter() - a)
+    return times, time.process_time() - cpu0
+
+
 def _summary(name: str, times: list[float], cpu: float, n: int) -> dict:
     times.sort()
     return {"mode": name, "n": n, "median_us": 1e6 * statistics.median(times),
@@ -167,24 +181,20 @@ def socket_floor(n: int) -> dict:
                               str(theirs.fileno())], cwd=ROOT, pass_fds=(theirs.fileno(),),
                              env=dict(os.environ, PYTHONPATH=str(ROOT)))
     theirs.close()
+
+    def trip(k: int) -> None:
+        mine.sendall(PING)
+        got = b""
+        while len(got) < len(PING):
+            data = mine.recv(4096)
+            if not data:
+                raise RuntimeError("the socketpair echo went away")
+            got += data
+        if got != PING:
+            raise RuntimeError(f"round trip {k}: the socketpair echo sent back other bytes")
+
     try:
-        times, warm = [], 20
-        for k in range(warm + n):
-            if k == warm:
-                cpu0 = time.process_time()
-            a = time.perf_counter()
-            mine.sendall(PING)
-            got = b""
-            while len(got) < len(PING):
-                data = mine.recv(4096)
-                if not data:
-                    raise RuntimeError("the socketpair echo went away")
-                got += data
-            if got != PING:
-                raise RuntimeError(f"round trip {k}: the socketpair echo sent back other bytes")
-            if k >= warm:
-                times.append(time.perf_counter() - a)
-        cpu = time.process_time() - cpu0
+        times, cpu = _timed(trip, n)
     finally:
         mine.close()
         child.wait(timeout=30)
@@ -212,17 +222,13 @@ def zenoh_floor(n: int) -> dict:
                                  cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)))
         try:
             up.get(timeout=60)
-            times, warm = [], 20
-            for k in range(warm + n):
-                if k == warm:
-                    cpu0 = time.process_time()
-                a = time.perf_counter()
+
+            def trip(k: int) -> None:
                 pub.put(PING)
                 if sub.recv().payload.to_bytes() != PING:
                     raise RuntimeError(f"round trip {k}: the Zenoh echo sent back other bytes")
-                if k >= warm:
-                    times.append(time.perf_counter() - a)
-            cpu = time.process_time() - cpu0
+
+            times, cpu = _timed(trip, n)
             pub.put(b"")
             child.wait(timeout=30)
         finally:
