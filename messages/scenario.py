@@ -558,9 +558,9 @@ dock alike (open harbor 202.8 s against 203.1 s, thrusters and wind 214.1 s agai
 Method A is not here: with RTI it docks on all 50 seeded harbors of ``berth bench`` (10 per class, 0 collisions),
 but on ``milliampere_partial_map`` its plan after the waypoint switch backs the hull through the 3 m gap and the
 tracked hull touches the obstacle, where IPOPT's plan turns first (both are local optima of the same OCP). Method
-B is not here: with RTI it docks on the 27 seeded harbors it finished (0 collisions), but on cluttered 7 its planner
-spent over 10 minutes of CPU in one planning instant (first plans falling back to IPOPT on the shooting NLP with all
-18 ellipses), where B with IPOPT docks. The hybrid was not measured with RTI. The Northern Clipper is not here: its
+B is not here: with RTI it docks on the 27 seeded harbors it finished (0 collisions), but on cluttered 7 every plan
+failed (HPIPM's first-plan QP failed, then IPOPT on the shooting NLP reported it infeasible after 350-750 iterations,
+18-49 s a plan) and the vessel held at its start, where B with IPOPT docks at 247.7 s. The hybrid was not measured with RTI. The Northern Clipper is not here: its
 RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``)."""
 
 
