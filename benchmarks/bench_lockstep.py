@@ -351,7 +351,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"\n3. the floors: {len(PING)} bytes there and back between two processes, {args.roundtrips} per repeat")
         print(f"   {'through':<14}{'median us':>11}{'p90 us':>9}{'this side CPU us':>18}")
         for name, rows in floors.items():
-            print(f"   {name:<14}{_med(rows, 'median_us'):>11.0f}{_med(rows, 'p90_us'):>9.0f}{_med(rows, 'cpu_us'):>18.0f}")
+            print(f"   {name:<14}{_med(rows, 'median_us'):>11.0f}{_med(rows, 'p90_us'):>9.0f}"
+                  f"{_med(rows, 'cpu_us'):>18.0f}")
     if args.json:
         args.json.write_text(json.dumps({"roundtrip": trips, "floors": floors, "runs": runs, "repeats": args.repeats,
                                          "minutes": args.minutes}, indent=1))

@@ -49,7 +49,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import casadi as ca
 import numpy as np
@@ -90,6 +90,8 @@ SOLVERS = ("ipopt", "fatrop", "rti")
 QP_SOLVERS = ("hpipm", "osqp", "qpoases", "daqp", "proxqp", "qrqp")
 WARM_STARTS = ("primal", "primal_dual")
 FALLBACKS = ("none", "ipopt")
+IPOPT_LINEAR_SOLVER = "mumps"
+"""IPOPT's linear solver (``ipopt.linear_solver``) unless ``OCPSettings.solver_options`` says otherwise."""
 PRESOLVE_PUSH = 0.5
 """How far into its range a variable at a bound of the guess starts the presolve (``OCPSettings.rank_presolve``):
 the azimuth thrusts, 0 in every guess, start at half their range (the azimuth angles of a thruster without
@@ -854,6 +856,21 @@ class OCPResult:
         return np.einsum("ij,ijk->ik", basis, nodes[k])
 
 
+class _SolverCall(NamedTuple):
+    """What one call of an NLP solver gave (``DockingOCP._call``)."""
+
+    w: np.ndarray
+    lam_x: np.ndarray | None
+    lam_g: np.ndarray | None
+    f: float
+    success: bool
+    status: str
+    elapsed: float
+    """Wall time of the call (s)."""
+    iterations: int
+    stats: dict
+
+
 def _push_from_bounds(w: np.ndarray, lb: np.ndarray, ub: np.ndarray, k: float) -> np.ndarray:
     """``w`` moved into [lb + p_l, ub - p_u], p_l = min(k max(1, |lb|), k (ub - lb)) (p_u alike): IPOPT's push of
     the initial point (``bound_push`` = ``bound_frac`` = k; Waechter and Biegler 2006, sec. 3.6) with a larger k
@@ -1264,7 +1281,7 @@ class DockingOCP:
                 "error_on_fail": False,
                 "ipopt.print_level": 0,
                 "ipopt.sb": "yes",
-                "ipopt.linear_solver": "mumps",
+                "ipopt.linear_solver": IPOPT_LINEAR_SOLVER,
                 "ipopt.mumps_pivot_order": 0,  # AMD: ~2x faster per iteration than the automatic choice (FACTS)
                 "ipopt.max_iter": int(st.max_iter),
                 "ipopt.max_cpu_time": float(st.max_cpu_time_s),
@@ -1428,32 +1445,34 @@ class DockingOCP:
         if pre_w is not None:
             first = self._call(solver, {**args, "x0": _push_from_bounds(w0, lbw, ubw, PRESOLVE_PUSH),
                                         "p": self.parameters(goal, pre_w, **spatial)}, w0)
-            spent, spent_iters = first[6], first[7]
-            if first[4]:
+            spent, spent_iters = first.elapsed, first.iterations
+            if first.success:
                 self._last_solver = self._presolve_solver
-                second = self._call(self._presolve_solver, {**args, "x0": first[0], "lam_x0": first[1],
-                                                            "lam_g0": first[2]}, w0)
-                spent, spent_iters = spent + second[6], spent_iters + second[7]
-                if second[4]:
-                    wopt, lam_x, lam_g, f, success, status, _, _, stats = second
-                    res = self._result(wopt, f, success, status, stats, spent, goal, t0)
-                    return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm, iterations=spent_iters)
-                note = f" (after a failed presolve: {second[5]} with the rank penalty)"
+                second = self._call(self._presolve_solver, {**args, "x0": first.w, "lam_x0": first.lam_x,
+                                                            "lam_g0": first.lam_g}, w0)
+                spent, spent_iters = spent + second.elapsed, spent_iters + second.iterations
+                if second.success:
+                    res = self._result(second.w, second.f, True, second.status, second.stats, spent, goal, t0)
+                    return dataclasses.replace(res, lam_x=second.lam_x, lam_g=second.lam_g, warm=warm,
+                                               iterations=spent_iters)
+                note = f" (after a failed presolve: {second.status} with the rank penalty)"
             else:
-                note = f" (after a failed presolve: {first[5]} without the rank penalty)"
+                note = f" (after a failed presolve: {first.status} without the rank penalty)"
             self._last_solver = solver
-        wopt, lam_x, lam_g, f, success, status, elapsed, iters, stats = self._call(solver, args, w0)
-        res = self._result(wopt, f, success, status + note, stats, spent + elapsed, goal, t0)
-        res = dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=warm)
+        c = self._call(solver, args, w0)
+        res = self._result(c.w, c.f, c.success, c.status + note, c.stats, spent + c.elapsed, goal, t0)
+        res = dataclasses.replace(res, lam_x=c.lam_x, lam_g=c.lam_g, warm=warm)
         if pre_w is not None:
-            res = dataclasses.replace(res, iterations=spent_iters + iters)
-        if not success and self._fallback is not None:
+            res = dataclasses.replace(res, iterations=spent_iters + c.iterations)
+        if not c.success and self._fallback is not None:
             res = self._solve_fallback(res, args, goal, t0)
         return res
 
-    def _call(self, solver, args: dict, w0: np.ndarray):
-        """One solver call: (w, lam_x, lam_g, f, success, status, wall time s, iterations, stats); an evaluation
-        error inside the solver is reported like any failure, with ``w0`` as the iterate."""
+    def _call(self, solver, args: dict, w0: np.ndarray,
+              status_of: Callable[[dict], str] | None = None) -> _SolverCall:
+        """One solver call (its statistics appended to ``_solve_stats``); an evaluation error inside the solver is
+        reported like any failure, with ``w0`` as the iterate. ``status_of``: the status from the statistics
+        (default ``_status``, the configured solver's)."""
         t_start = time.perf_counter()
         lam_x = lam_g = None
         try:
@@ -1463,35 +1482,23 @@ class DockingOCP:
             wopt = np.clip(np.array(sol["x"]).ravel(), args["lbx"], args["ubx"])
             lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
             f = float(sol["f"])
-            success, status = bool(stats.get("success", False)), self._status(stats)
+            success, status = bool(stats.get("success", False)), (status_of or self._status)(stats)
         except RuntimeError as exc:
             stats, wopt, f = {}, w0, math.nan
             success, status = False, f"solver_exception: {exc}"
         elapsed = time.perf_counter() - t_start
         self._solve_stats.append(stats)
-        return wopt, lam_x, lam_g, f, success, status, elapsed, max(0, int(stats.get("iter_count", -1))), stats
+        return _SolverCall(wopt, lam_x, lam_g, f, success, status, elapsed,
+                           max(0, int(stats.get("iter_count", -1))), stats)
 
     def _solve_fallback(self, first: OCPResult, args: dict, goal, t0: float) -> OCPResult:
         """IPOPT, cold, from the guess the failed solve started from; the time and iterations of both count."""
         args = {k: v for k, v in args.items() if k not in ("lam_x0", "lam_g0")}
         self._last_solver = self._fallback
-        t_start = time.perf_counter()
-        lam_x = lam_g = None
-        try:
-            sol = self._fallback(**args)
-            stats = self._fallback.stats()
-            self._solve_stats.append(stats)
-            wopt = np.clip(np.array(sol["x"]).ravel(), args["lbx"], args["ubx"])
-            lam_x, lam_g = np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel()
-            f = float(sol["f"])
-            success, status = bool(stats.get("success", False)), str(stats.get("return_status", "unknown"))
-        except RuntimeError as exc:
-            stats, wopt, f = {}, args["x0"], math.nan
-            success, status = False, f"solver_exception: {exc}"
-        elapsed = time.perf_counter() - t_start
-        res = self._result(wopt, f, success, f"{status} (ipopt after {self.settings.solver}: {first.status})", stats,
-                           first.solve_time_s + elapsed, goal, t0)
-        return dataclasses.replace(res, lam_x=lam_x, lam_g=lam_g, warm=first.warm,
+        c = self._call(self._fallback, args, args["x0"], status_of=lambda st: str(st.get("return_status", "unknown")))
+        res = self._result(c.w, c.f, c.success, f"{c.status} (ipopt after {self.settings.solver}: {first.status})",
+                           c.stats, first.solve_time_s + c.elapsed, goal, t0)
+        return dataclasses.replace(res, lam_x=c.lam_x, lam_g=c.lam_g, warm=first.warm,
                                    iterations=max(0, first.iterations) + res.iterations,
                                    linear_solver=self.fallback_linear_solver,
                                    solver=f"{self.settings.solver}, then ipopt")

@@ -65,8 +65,8 @@ import numpy as np
 
 from ..errors import PlannerConfigError
 from .models import PlanningModel
-from .problem import (DockingOCP, EllipseConstraint, InitialGuess, MovingEllipseConstraint, OCPResult, OCPSettings,
-                      _check_pose, _check_x0, polygon_halfspaces, wrap_to_pi)
+from .problem import (IPOPT_LINEAR_SOLVER, DockingOCP, EllipseConstraint, InitialGuess, MovingEllipseConstraint,
+                      OCPResult, OCPSettings, _check_pose, _check_x0, polygon_halfspaces, wrap_to_pi)
 
 __all__ = ["RTIDockingOCP", "docking_ocp", "rk4"]
 
@@ -267,7 +267,7 @@ class RTIDockingOCP(DockingOCP):
         # of CPU, milliAmpere N = 60), and a run whose first plans settle by SQP never needs it
         self._ipopt_nlp = ({"x": z, "p": p, "f": J, "g": gg}, eq)
         self._ipopt_solver = None
-        self.ipopt_linear_solver = self.fallback_linear_solver = "mumps"
+        self.ipopt_linear_solver = self.fallback_linear_solver = IPOPT_LINEAR_SOLVER
         self._warm_solver = None
         self._last_solver = self._qp
 
