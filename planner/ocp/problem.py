@@ -690,9 +690,15 @@ class OCPSettings:
     rti_first_iterations: int = 10
     """'rti' only: a plan with no previous plan of this OCP (the first, a new leg of method A) first tries this many
     full-step SQP iterations from its guess and takes them once the objective settles; else (or with 0) IPOPT
-    solves the shooting NLP. Measured (milliAmpere, N = 60, CPU): the open harbor's first plan settles in 10 QPs,
+    solves it (``rti_first_fallback``). Measured (milliAmpere, N = 60, CPU): the open harbor's first plan settles in 10 QPs,
     103 ms against IPOPT's 252 ms (objective 2.8e-4 above IPOPT's), the obstacles harbor's in 6, 80-125 ms against
     639 ms."""
+    rti_first_fallback: str = "collocation"
+    """'rti' only: what solves a first plan whose SQP iterations do not settle: 'collocation' (IPOPT on the
+    collocation NLP, the OCP that ``solver = "ipopt"`` solves, built on first use; the next replan then starts the
+    real-time iterations from that plan shifted) or 'shooting' (IPOPT on the RTI's own multiple-shooting NLP).
+    Measured: seeded cluttered harbor 7 (milliAmpere, method B, 18 obstacles), the first plan from the road map:
+    shooting infeasible (749 IPOPT iterations) where collocation solves it."""
     rti_tol: float = 1e-2
     """'rti' only: the largest constraint violation (scaled NLP rows: dynamics gaps in m, m, rad, m/s, m/s,
     0.1 rad/s; thrust discs relative) a real-time iteration may leave; above it the replan is a failed solve."""
@@ -744,6 +750,9 @@ class OCPSettings:
                                      f"{self.rti_tol}, {self.rti_hessian_floor} and {self.rti_heading_step}")
         if self.rti_convexify not in ("mirror", "clip"):
             raise PlannerConfigError(f"OCPSettings.rti_convexify must be 'mirror' or 'clip', got {self.rti_convexify!r}")
+        if self.rti_first_fallback not in ("collocation", "shooting"):
+            raise PlannerConfigError(f"OCPSettings.rti_first_fallback must be 'collocation' or 'shooting', got "
+                                     f"{self.rti_first_fallback!r}")
         if self.rti_qp_solver not in QP_SOLVERS:
             raise PlannerConfigError(f"OCPSettings.rti_qp_solver must be one of {QP_SOLVERS}, got "
                                      f"{self.rti_qp_solver!r}")

@@ -32,7 +32,12 @@ How a plan is made:
   with the thrust off, so the start is dynamically consistent; the QP's multipliers are shifted with it.
 - **A first plan** (no plan of this OCP to continue: the first, or a new leg of method A) runs up to
   ``rti_first_iterations`` = 10 such SQP iterations from its guess and is taken once the objective settles
-  (relative change < 1e-4) within ``rti_tol``; else IPOPT solves the shooting NLP from the same guess. Its heading
+  (relative change < 1e-4) within ``rti_tol``; else IPOPT solves the collocation NLP from the same guess (the plan
+  ``solver = "ipopt"`` makes, from the OCP ``collocation`` built on first use; ``rti_first_fallback = "shooting"``:
+  this OCP's own shooting NLP), and the next replan starts the real-time iterations again from that plan shifted,
+  as a first plan. On seeded cluttered harbor 7 (method B, 18 obstacles) the shooting NLP from the road-map guess
+  was infeasible for IPOPT (749 iterations, 18-49 s a plan, the vessel held at its start for good) where the
+  collocation NLP, from the same guess, is solved: a first plan by RTI is never worse than IPOPT's. Its heading
   trust region widens (``FIRST_TRUST_GROWTH``) while the violation does not grow: at 0.2 rad throughout, method B's
   first plan from its road-map guess (a dock heading far from the guess's) moved 0.2 rad in every QP and fell to
   IPOPT after 10 (330 ms, milliAmpere obstacles harbor); widening, it settles in 10 QPs (93-113 ms, objective 1e-5
@@ -270,6 +275,18 @@ class RTIDockingOCP(DockingOCP):
         self.ipopt_linear_solver = self.fallback_linear_solver = IPOPT_LINEAR_SOLVER
         self._warm_solver = None
         self._last_solver = self._qp
+        self._colloc: DockingOCP | None = None
+
+    @property
+    def collocation(self) -> DockingOCP:
+        """The collocation OCP of the same problem (same model, settings but the solver, objective, spatial pieces and
+        guess: what ``solver = "ipopt"`` builds), for first plans whose SQP does not settle
+        (``rti_first_fallback = "collocation"``); built the first time it is needed."""
+        if self._colloc is None:
+            st = dataclasses.replace(self.settings, solver="ipopt", fallback="none")
+            self._colloc = DockingOCP(self.model, st, objective=self.objective, spatial=self.spatial,
+                                      guess=self.guess)
+        return self._colloc
 
     @property
     def _solver(self):
@@ -423,7 +440,10 @@ class RTIDockingOCP(DockingOCP):
         z0, lam, from_plan = self._start(warm_start, x0, goal, data)
         z0 = np.clip(z0, lbw, ubw)
         if not from_plan:
-            return self._first(z0, p, lbw, ubw, goal, t0, warm_start)
+            def collocation():
+                return self.collocation.solve(x0, goal, polygon, ellipses, warm_start, weights=weights, t0=t0,
+                                              spatial=spatial)
+            return self._first(z0, p, lbw, ubw, goal, t0, warm_start, collocation)
         return self._rti(z0, lam, p, lbw, ubw, goal, t0)
 
     def _rti(self, z0, lam, p, lbw, ubw, goal, t0) -> OCPResult:
@@ -453,11 +473,12 @@ class RTIDockingOCP(DockingOCP):
                                        solver="rti, then ipopt")
         return res
 
-    def _first(self, z0, p, lbw, ubw, goal, t0, warm_start) -> OCPResult:
+    def _first(self, z0, p, lbw, ubw, goal, t0, warm_start, collocation=None) -> OCPResult:
         """A plan with no previous plan of this OCP to continue: up to ``rti_first_iterations`` full-step SQP
         iterations from the guess (never more than ``max_iter``, the scenario's ``planner.max_iterations``), taken
         when the objective has settled (relative change < 1e-4) with the violation within ``rti_tol``; otherwise
-        IPOPT from the same guess, to convergence or its own ``max_iter`` (both times counted)."""
+        IPOPT from the same guess, to convergence or its own ``max_iter`` (both times counted): on the collocation
+        NLP (``collocation()``, ``rti_first_fallback = "collocation"``) or on this shooting NLP."""
         st = self.settings
         warm = "primal" if isinstance(warm_start, OCPResult) or getattr(warm_start, "source", None) is not None \
             else "cold"
@@ -480,7 +501,11 @@ class RTIDockingOCP(DockingOCP):
             f_prev = f
             status = f"SQP unsettled after {it} QPs (violation {viol:.2g})"
         spent = time.perf_counter() - t_start
-        res = self._ipopt(z0, p, lbw, ubw, goal, t0, warm=warm)
+        if collocation is not None and st.rti_first_fallback == "collocation":
+            res = collocation()
+            self._last_solver = self.collocation._last_solver
+        else:
+            res = self._ipopt(z0, p, lbw, ubw, goal, t0, warm=warm)
         return dataclasses.replace(res, solve_time_s=spent + res.solve_time_s, iterations=it + res.iterations,
                                    status=f"{res.status} (after {status})" if st.rti_first_iterations else res.status)
 

@@ -64,10 +64,31 @@ def test_the_first_plan_is_sqp_when_it_settles_and_ipopt_otherwise(problem, ocp,
     assert res.iterations <= base.rti_first_iterations
     assert _violation(ocp, res, region) <= base.rti_tol
     assert 0 <= res.objective - first.objective <= 1e-3 * first.objective + 1e-6
-    few = docking_ocp(model, dataclasses.replace(base, rti_first_iterations=2))
+    few = docking_ocp(model, dataclasses.replace(base, rti_first_iterations=2, rti_first_fallback="shooting"))
     res = few.solve(x0, dock, polygon=region)
     assert res.success and res.solver == "ipopt (shooting)" and "after SQP unsettled after 2 QPs" in res.status
     assert res.objective == pytest.approx(first.objective, rel=1e-6)
+
+
+def test_an_unsettled_first_plan_is_the_collocation_optimum_and_the_real_time_iterations_start_from_it(problem):
+    """By default (``rti_first_fallback = "collocation"``) a first plan whose SQP does not settle is IPOPT's optimum
+    of the collocation NLP, the plan ``solver = "ipopt"`` makes; the next replan, from that plan shifted, is a first
+    plan of the RTI OCP that settles by SQP (a good guess), and the one after it a real-time iteration."""
+    model, base, x0, dock, region = problem
+    ocp = docking_ocp(model, dataclasses.replace(base, rti_first_iterations=2))
+    ipopt = DockingOCP(model, dataclasses.replace(base, solver="ipopt")).solve(x0, dock, polygon=region)
+    res = ocp.solve(x0, dock, polygon=region)
+    assert res.success and res.solver == "ipopt" and "after SQP unsettled after 2 QPs" in res.status, res.status
+    assert res.objective == pytest.approx(ipopt.objective, rel=1e-6)
+    assert np.allclose(res.x, ipopt.x, atol=1e-6)
+    assert res.iterations == 2 + ipopt.iterations
+    again = docking_ocp(model, base)  # the same default settings with SQP allowed to settle
+    nxt = again.solve(res.sample(10.0)[0], dock, polygon=region, warm_start=shift(res, 10.0), t0=10.0)
+    assert nxt.success and nxt.solver == "rti" and nxt.status == "SQP_Converged", nxt.status
+    third = again.solve(nxt.sample(20.0)[0], dock, polygon=region, warm_start=shift(nxt, 10.0), t0=20.0)
+    assert third.success and third.status == "RTI_Step", third.status
+    with pytest.raises(PlannerConfigError, match="rti_first_fallback"):
+        dataclasses.replace(base, rti_first_fallback="fatrop")
 
 
 def _violation(ocp, res, region):
@@ -126,9 +147,11 @@ def test_a_shift_by_a_fraction_of_an_interval_makes_a_first_plan(problem, ocp, f
 def test_a_failed_qp_or_step_is_a_failed_solve(problem, ocp, first):
     """Hard walls and a polygon 40 m behind the stern, unreachable within the horizon's first intervals: the QP
     fails and the replan says so (the methods then keep the last plan or hold); with a tolerance no step can meet,
-    the step is refused; with the IPOPT fallback IPOPT makes the replan instead."""
+    the step is refused; with the IPOPT fallback IPOPT makes the replan instead. (Each OCP's first plans that do not
+    settle by SQP are solved on its own shooting NLP, ``rti_first_fallback = "shooting"``, so that the replans
+    continue its own plan: from a collocation plan a replan would be a first plan again.)"""
     model, base, _, dock, region = problem
-    hard = docking_ocp(model, dataclasses.replace(base, slack=False, max_iter=50))
+    hard = docking_ocp(model, dataclasses.replace(base, slack=False, max_iter=50, rti_first_fallback="shooting"))
     prev = hard.solve(first.x[0], dock, polygon=region)
     assert prev.success
     x = prev.sample(10.0)[0]
@@ -136,13 +159,14 @@ def test_a_failed_qp_or_step_is_a_failed_solve(problem, ocp, first):
     res = hard.solve(x, dock, polygon=far, warm_start=shift(prev, 10.0), t0=10.0)
     assert not res.success and res.status.startswith(("qp_failed", "rti_infeasible")), res.status
 
-    strict = docking_ocp(model, dataclasses.replace(base, rti_tol=1e-12))
+    strict = docking_ocp(model, dataclasses.replace(base, rti_tol=1e-12, rti_first_fallback="shooting"))
     prev = strict.solve(first.x[0], dock, polygon=region)
     res = strict.solve(prev.sample(10.0)[0], dock, polygon=region, warm_start=shift(prev, 10.0), t0=10.0)
     assert not res.success and res.status.startswith("rti_infeasible: constraint violation")
     assert res.iterations == base.rti_iterations
 
-    fallback = docking_ocp(model, dataclasses.replace(base, rti_tol=1e-12, fallback="ipopt"))
+    fallback = docking_ocp(model, dataclasses.replace(base, rti_tol=1e-12, fallback="ipopt",
+                                                             rti_first_fallback="shooting"))
     prev = fallback.solve(first.x[0], dock, polygon=region)
     res = fallback.solve(prev.sample(10.0)[0], dock, polygon=region, warm_start=shift(prev, 10.0), t0=10.0)
     assert res.success and res.solver == "rti, then ipopt" and "ipopt after rti: rti_infeasible" in res.status

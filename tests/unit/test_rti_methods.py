@@ -92,7 +92,7 @@ def test_a_refused_real_time_iteration_of_method_b_is_a_failed_solve():
     good plan and starts the next plan from the road-map guess again."""
     sc, model, world, x0 = _setup(OPEN_HARBOR, "B")
     m = make_method(sc, model)
-    m.settings = dataclasses.replace(m.settings, rti_tol=1e-12)
+    m.settings = dataclasses.replace(m.settings, rti_tol=1e-12, rti_first_fallback="shooting")
     first = m.plan(0.0, x0, world).result
     assert first.success and first.solver == "ipopt (shooting)", first.status
     out = m.plan(10.0, first.sample(10.0)[0], world)
