@@ -19,6 +19,7 @@ from planner.errors import PlannerConfigError
 from planner.geometry.ellipses import _world_points
 from planner.method_b.method import MethodB, MethodBSettings
 from planner.ocp.models import planning_model
+from planner.ocp.rti import RTIDockingOCP
 from test_warmstart import OWN, world_of, x_at
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -83,10 +84,12 @@ def test_an_ellipse_the_plan_enters_is_added_and_the_plan_solved_again(ma, own):
     assert 1 <= out.info["ellipses_in_solve"] <= 3
     assert mb.ocp.settings.max_ellipses == out.info["ellipses_in_solve"]  # the OCP holds the ellipses in the solve
     assert out.result.iterations > 0
-    # outside every ellipse at the boundary instants, as the OCP with all of them enforces (between the instants
+    # outside every ellipse at the boundary instants, as the OCP with all of them enforces, to its solver's
+    # tolerance (IPOPT's 1e-6; real-time iterations, B's default, rti_tol on the scaled rows; between the instants
     # the plan is repaired as before, by growing the ellipses it dips into)
+    tol = mb.ocp.settings.rti_tol if isinstance(mb.ocp, RTIDockingOCP) else 1e-6
     pts = _world_points(mb.points, out.result.x[1:, :3]).reshape(-1, 2)
-    assert min(float(np.min(e.level(pts))) for e in mb.ellipses) >= 1.0 - 1e-6
+    assert min(float(np.min(e.level(pts))) for e in mb.ellipses) >= 1.0 - tol
 
 
 def test_obstacles_far_off_the_route_stay_out_of_the_ocp(ma):
@@ -126,4 +129,5 @@ def test_a_solve_that_fails_with_part_of_the_ellipses_is_made_again_with_all_of_
     assert "guess_failed" not in out.info
     # every one of the 18 ellipses holds where the OCP constrains it (the interval boundaries; between them B's own
     # repairs answer for the dips, as without the pruning)
-    assert least_level(mb, out.result, per_interval=1) >= 1.0 - 1e-6
+    tol = mb.ocp.settings.rti_tol if isinstance(mb.ocp, RTIDockingOCP) else 1e-6  # the solver's (B's default: RTI)
+    assert least_level(mb, out.result, per_interval=1) >= 1.0 - tol
