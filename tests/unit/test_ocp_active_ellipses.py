@@ -114,7 +114,9 @@ def test_a_solve_that_fails_with_part_of_the_ellipses_is_made_again_with_all_of_
     """The seeded cluttered harbor 7 (``berth bench``, milliAmpere): with the 5 ellipses near the road map's guess
     IPOPT finds the first plan "infeasible" (then from rest too), where with all 18 the same guess solves (before
     the fallback, B never left the start there and ran into the time limit; with every ellipse it docked at
-    203.9 s). The fallback makes that plan with every ellipse."""
+    203.9 s). The fallback makes that plan with every ellipse. B's default solver there is RTI (``solver = "auto"``,
+    ``wait``), whose first plans that SQP does not settle are IPOPT's on the collocation NLP: with IPOPT on its own
+    shooting NLP instead, every plan there failed (the vessel held at its start)."""
     from berth.api import resolve
     from berth.bench import generate, scenario
     from planner.registry import make_method
@@ -122,6 +124,7 @@ def test_a_solve_that_fails_with_part_of_the_ellipses_is_made_again_with_all_of_
     sc = resolve(scenario(generate("milliampere", "cluttered", 7)), method="B")
     mb = make_method(sc, ma)
     assert isinstance(mb, MethodB) and mb.opts.active_ellipses
+    assert isinstance(mb.ocp, RTIDockingOCP) and mb.ocp.settings.rti_first_fallback == "collocation"
     out = mb.plan(0.0, x_at(sc.start.pose), world_of(sc))
     assert out.result.success, out.result.status
     assert out.info["subset_failed"].startswith("5 of 18 ellipses")
@@ -129,5 +132,4 @@ def test_a_solve_that_fails_with_part_of_the_ellipses_is_made_again_with_all_of_
     assert "guess_failed" not in out.info
     # every one of the 18 ellipses holds where the OCP constrains it (the interval boundaries; between them B's own
     # repairs answer for the dips, as without the pruning)
-    tol = mb.ocp.settings.rti_tol if isinstance(mb.ocp, RTIDockingOCP) else 1e-6  # the solver's (B's default: RTI)
-    assert least_level(mb, out.result, per_interval=1) >= 1.0 - tol
+    assert least_level(mb, out.result, per_interval=1) >= 1.0 - mb.ocp.settings.rti_tol  # RTI's tolerance
