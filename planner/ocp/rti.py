@@ -37,7 +37,7 @@ How a plan is made:
   this OCP's own shooting NLP), and the next replan starts the real-time iterations again from that plan shifted,
   as a first plan. On seeded cluttered harbor 7 (method B, 18 obstacles) the shooting NLP from the road-map guess
   was infeasible for IPOPT (749 iterations, 18-49 s a plan, the vessel held at its start for good) where the
-  collocation NLP, from the same guess, is solved: a first plan by RTI is never worse than IPOPT's. Its heading
+  collocation NLP, from the same guess, is solved: where SQP does not settle, RTI's first plan is IPOPT's. Its heading
   trust region widens (``FIRST_TRUST_GROWTH``) while the violation does not grow: at 0.2 rad throughout, method B's
   first plan from its road-map guess (a dock heading far from the guess's) moved 0.2 rad in every QP and fell to
   IPOPT after 10 (330 ms, milliAmpere obstacles harbor); widening, it settles in 10 QPs (93-113 ms, objective 1e-5
