@@ -551,40 +551,36 @@ def _reflex_vertex(pts: tuple[Point, ...]) -> int | None:
 
 SOLVERS = ("auto", "ipopt", "fatrop", "rti")
 """``planner.solver``'s values."""
-RTI_BY_DEFAULT: dict[str, dict[str, frozenset[str]]] = {
-    "milliampere": {"direct": frozenset({"wait", "predict"}), "B": frozenset({"wait"})},
-}
-"""Per vessel model and planning method, the ``planner.dynamic_obstacles`` policies under which ``planner.solver =
-"auto"`` solves the method's OCPs by real-time iterations (IPOPT otherwise). Measured (issue 15; lockstep runs, RTI
-against IPOPT):
+RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct", "B"})}
+"""Per vessel model, the planning methods whose OCPs ``planner.solver = "auto"`` solves by real-time iterations
+(IPOPT otherwise). Measured (issue 15; lockstep runs, RTI against IPOPT):
 
-- milliAmpere, direct (it has no moving-obstacle policy): replans 9.7 ms median against 90 ms; the shipped scenarios
-  dock alike (open harbor 202.6 s against 203.1 s, thrusters and wind 213.6 s against 214.7 s, clearances equal).
-- milliAmpere, B with ``wait``: on the 40 seeded harbors of ``berth bench`` (open, blocked, cluttered, trap; 10 a
-  class) RTI docks on all 40 with no collision, as IPOPT does (least clearance 0.162 m against 0.169 m, both on
-  cluttered 3), replanning in 11.6 ms median against 228 ms (the two sweeps side by side); harbor by harbor it docks
-  at most 3.8 s later and up to 72.5 s sooner (median 213.4 s against 218.5 s). Its first plans fall back to IPOPT on the
-  collocation NLP where SQP does not settle (``OCPSettings.rti_first_fallback``): before that fallback, on
-  cluttered 7 every plan failed and the vessel held at its start.
-- Not B with ``predict``: the moving boat's ellipses enter the real-time iterations as they come into range, and
-  RTI stays on the plan that slows behind the boat: on the crossing of ``tests/unit/test_dynamic.py`` it docks at
-  229.2 s (slowest 0.10 m/s) where IPOPT's plan passes ahead and docks at 194.8 s (0.50 m/s).
+- milliAmpere, direct: replans 9.7 ms median against 90 ms; the shipped scenarios dock alike (open harbor 202.6 s
+  against 203.1 s, thrusters and wind 213.6 s against 214.7 s, clearances equal).
+- milliAmpere, B: on the 40 seeded harbors of ``berth bench`` (open, blocked, cluttered, trap; 10 a class) RTI docks
+  on all 40 with no collision, as IPOPT does (least clearance 0.162 m against 0.169 m, both on cluttered 3),
+  replanning in 11.6 ms median against 228 ms (the two sweeps side by side); harbor by harbor it docks at most
+  3.8 s later and up to 72.5 s sooner (median 213.4 s against 218.5 s). ``milliampere_partial_map`` with B: wait
+  277.4 s (IPOPT 276.1 s), predict 268.4 s (269.1 s). Two of its rules made that: first plans that SQP does not
+  settle are IPOPT's on the collocation NLP (``OCPSettings.rti_first_fallback``; before it, on cluttered 7 every
+  plan failed and the vessel held at its start), and a plan a moving obstacle newly enters is too (before it, on
+  the crossing of ``tests/unit/test_dynamic.py`` RTI kept to the plan that slows behind the boat and docked at
+  229.2 s, after waiting's 225.6 s; now 186.3 s, IPOPT 194.8 s).
 - Not A: with RTI it docks on all 50 seeded harbors (10 per class, 0 collisions), but on
   ``milliampere_partial_map`` its plan after the waypoint switch backed the hull through the 3 m gap and the tracked
   hull touched the obstacle; with the collocation fallback it no longer touches, but turns in place for 360 s
   instead of IPOPT's 140 s before that leg and runs into the 700 s time limit 0.5 m short of the dock.
 - Not the hybrid (its A and B are the hybrid's): not measured with RTI.
-- Not the Northern Clipper: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``)."""
+- Not the Northern Clipper: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``), and its first
+  plans do not settle by SQP (the open-loop plan 0.84 / 0.95 s with RTI for A / B against 0.84 / 0.63 s)."""
 
 
 def solver_for(planner_cfg: PlannerConfig, vessel: str) -> str:
-    """The solver ``planner_cfg.solver`` means for the scenario's method (the hybrid's A and B are the hybrid's) and
-    moving-obstacle policy on vessel model ``vessel``: ``auto`` resolved by ``RTI_BY_DEFAULT``, any other value as
-    it is."""
+    """The solver ``planner_cfg.solver`` means for the scenario's method (the hybrid's A and B are the hybrid's) on
+    vessel model ``vessel``: ``auto`` resolved by ``RTI_BY_DEFAULT``, any other value as it is."""
     if planner_cfg.solver != "auto":
         return planner_cfg.solver
-    policies = RTI_BY_DEFAULT.get(vessel, {}).get(planner_cfg.method, frozenset())
-    return "rti" if planner_cfg.dynamic_obstacles in policies else "ipopt"
+    return "rti" if planner_cfg.method in RTI_BY_DEFAULT.get(vessel, frozenset()) else "ipopt"
 
 
 def _hull_at(vertices, pose: Pose):

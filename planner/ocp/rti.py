@@ -44,6 +44,12 @@ How a plan is made:
   above IPOPT's). A new leg of method A from the previous plan shifted instead of its line guess was measured and
   left out: a leg's plan then took 5 QPs as from the guess (the plan changes a lot at a switch; 2 instead of 5 on
   the last leg), and the lockstep docking took 280.4 s against 245.7 s.
+- **A moving obstacle new to the plan** (a time-varying piece's data has one more item than the last solve's:
+  method B's predicted boat coming into range, or an evasion while holding) makes the replan a first plan solved at
+  once by IPOPT on the collocation NLP (``rti_first_fallback = "collocation"``), the next replans real-time iterations
+  again. From the shifted plan the iterations keep to its side of the obstacle: on the crossing of
+  ``tests/unit/test_dynamic.py`` they slowed behind the boat to 0.10 m/s and docked at 229.2 s, where IPOPT passes
+  ahead (194.8 s); with the restart 186.3 s.
 - **Failing safe**: a QP the solver does not solve, or a step that leaves the NLP's constraint violation (dynamics
   gaps, thrust discs, spatial rows with their slack; scaled units) above ``rti_tol``, is a failed solve
   (``success=False``, the status says which), exactly as a failed IPOPT solve, so the planner keeps its last
@@ -276,6 +282,8 @@ class RTIDockingOCP(DockingOCP):
         self._warm_solver = None
         self._last_solver = self._qp
         self._colloc: DockingOCP | None = None
+        self._movers = 0
+        """Moving obstacles (time-varying pieces' items) in the last solve's data: one more in a solve restarts it."""
 
     @property
     def collocation(self) -> DockingOCP:
@@ -439,10 +447,18 @@ class RTIDockingOCP(DockingOCP):
         x0, goal, data, p, lbw, ubw = self._problem(x0, goal, polygon, ellipses, weights, spatial)
         z0, lam, from_plan = self._start(warm_start, x0, goal, data)
         z0 = np.clip(z0, lbw, ubw)
+        movers = sum(len(data.get(c.key) or ()) for c in self.spatial if getattr(c, "time_varying", False))
+        arrived, self._movers = movers > self._movers, movers
+
+        def collocation():
+            return self.collocation.solve(x0, goal, polygon, ellipses, warm_start, weights=weights, t0=t0,
+                                          spatial=spatial)
+        if from_plan and arrived and self.settings.rti_first_fallback == "collocation":
+            # a moving obstacle new to the plan: a new problem the shifted plan knows nothing of (module docstring)
+            res = collocation()
+            self._last_solver = self.collocation._last_solver
+            return dataclasses.replace(res, status=f"{res.status} (a moving obstacle entered the plan)")
         if not from_plan:
-            def collocation():
-                return self.collocation.solve(x0, goal, polygon, ellipses, warm_start, weights=weights, t0=t0,
-                                              spatial=spatial)
             return self._first(z0, p, lbw, ubw, goal, t0, warm_start, collocation)
         return self._rti(z0, lam, p, lbw, ubw, goal, t0)
 

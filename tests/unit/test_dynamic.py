@@ -401,6 +401,8 @@ class Run:
     plans: int
     cruise_speed_min: float
     """Least speed (m/s) while the CO is between x = 15 and 60 m (the stretch across the boat's lane)."""
+    statuses: tuple = ()
+    """Every plan's (solver, status)."""
 
 
 @functools.lru_cache(maxsize=None)
@@ -420,6 +422,7 @@ def closed_loop(method: str, policy: str) -> Run:
     w = World(harbor, dock, (), 0)
     half = float(np.ptp(p.hull[:, 0])) / 2
     held, docked, closest, events, plans, slowest = 0.0, None, math.inf, [], 0, math.inf
+    statuses: list[tuple[str, str]] = []
     for k in range(int(round(sc.run.max_time_s / dt))):
         t = k * dt
         sensor = k % sc.steps_per_sensor == 0
@@ -432,6 +435,7 @@ def closed_loop(method: str, policy: str) -> Run:
         if k % sc.steps_per_plan == 0 or (sensor and meth.wants_replan(t, x, w)):
             out = meth.plan(t, x, w)
             plans += 1
+            statuses.append((out.result.solver, out.result.status))
             events += [(round(t, 1), kind, data) for kind, _, data in out.events]
             if out.result.success:
                 good = out.result
@@ -452,7 +456,7 @@ def closed_loop(method: str, policy: str) -> Run:
         if held >= sc.dock.hold_s - 1e-9:
             docked = t + dt - sc.dock.hold_s
             break
-    return Run(docked, closest, meth.summary(), events, plans, slowest)
+    return Run(docked, closest, meth.summary(), events, plans, slowest, tuple(statuses))
 
 
 @pytest.mark.slow
@@ -479,6 +483,10 @@ def test_predict_passes_the_boat_without_stopping_and_docks_no_later_than_wait(m
     assert run.summary["waits"] == 0 and run.summary["dynamic_policy"] == "predict"
     assert run.cruise_speed_min > 0.2
     assert run.docked_at <= wait.docked_at
+    if method == "B":  # B's default solver is RTI (solver = "auto"): the boat's arrival is solved by IPOPT, the rest by RTI
+        # (without that restart RTI kept behind the boat: slowest 0.10 m/s, docked at 229.2 s, after wait's 225.6 s)
+        entered = [st for sv, st in run.statuses if "a moving obstacle entered the plan" in st]
+        assert entered and any(st == "RTI_Step" for _, st in run.statuses), run.statuses
     print(f"method {method}: docked at {run.docked_at:.1f} s (predict) vs {wait.docked_at:.1f} s (wait, "
           f"{wait.summary['wait_time_s']:.0f} s waiting); closest {run.min_distance_m:.2f} / "
           f"{wait.min_distance_m:.2f} m; slowest {run.cruise_speed_min:.2f} / {wait.cruise_speed_min:.2f} m/s")
