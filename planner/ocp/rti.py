@@ -442,8 +442,8 @@ class RTIDockingOCP(DockingOCP):
     def solve(self, x0, goal, polygon=None, ellipses=None, warm_start: OCPResult | InitialGuess | None = None,
               *, weights=None, t0: float = 0.0, spatial: Mapping | None = None) -> OCPResult:
         """As ``DockingOCP.solve``: a replan from this OCP's plan shifted by whole intervals is a real-time iteration
-        (one or two QPs; failing, a failed solve); any other start is a first plan (SQP until it settles, else
-        IPOPT)."""
+        (one or two QPs; failing, a failed solve), unless a moving obstacle is new to it (then IPOPT on the
+        collocation NLP); any other start is a first plan (SQP until it settles, else IPOPT)."""
         x0, goal, data, p, lbw, ubw = self._problem(x0, goal, polygon, ellipses, weights, spatial)
         z0, lam, from_plan = self._start(warm_start, x0, goal, data)
         z0 = np.clip(z0, lbw, ubw)
@@ -489,7 +489,7 @@ class RTIDockingOCP(DockingOCP):
                                        solver="rti, then ipopt")
         return res
 
-    def _first(self, z0, p, lbw, ubw, goal, t0, warm_start, collocation=None) -> OCPResult:
+    def _first(self, z0, p, lbw, ubw, goal, t0, warm_start, collocation) -> OCPResult:
         """A plan with no previous plan of this OCP to continue: up to ``rti_first_iterations`` full-step SQP
         iterations from the guess (never more than ``max_iter``, the scenario's ``planner.max_iterations``), taken
         when the objective has settled (relative change < 1e-4) with the violation within ``rti_tol``; otherwise
@@ -517,7 +517,7 @@ class RTIDockingOCP(DockingOCP):
             f_prev = f
             status = f"SQP unsettled after {it} QPs (violation {viol:.2g})"
         spent = time.perf_counter() - t_start
-        if collocation is not None and st.rti_first_fallback == "collocation":
+        if st.rti_first_fallback == "collocation":
             res = collocation()
             self._last_solver = self.collocation._last_solver
         else:
