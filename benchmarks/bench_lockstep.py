@@ -290,6 +290,14 @@ def _med(rows: list[dict], key: str) -> float:
     return statistics.median(r[key] for r in rows)
 
 
+def _print_us(groups: dict[str, list[dict]], name: str, cpu: str) -> None:
+    """One round-trip table: per case the medians over the repeats of its median, p90 and CPU time (us)."""
+    w = len(cpu) + 2
+    print(f"   {name:<14}{'median us':>11}{'p90 us':>9}{cpu:>{w}}")
+    for case, rows in groups.items():
+        print(f"   {case:<14}{_med(rows, 'median_us'):>11.0f}{_med(rows, 'p90_us'):>9.0f}{_med(rows, 'cpu_us'):>{w}.0f}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_lockstep", description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeats", type=int, default=3, help="interleaved repeats of every case (default 3)")
@@ -334,10 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"lockstep per-step path ({args.repeats} interleaved repeats; medians of the repeats)")
     if any(trips.values()):
         print(f"\n1. round trip state -> command through the bus, {args.roundtrips} per repeat")
-        print(f"   {'receive path':<14}{'median us':>11}{'p90 us':>9}{'orchestrator CPU us':>21}")
-        for mode, rows in trips.items():
-            print(f"   {mode:<14}{_med(rows, 'median_us'):>11.0f}{_med(rows, 'p90_us'):>9.0f}"
-                  f"{_med(rows, 'cpu_us'):>21.0f}")
+        _print_us(trips, "receive path", "orchestrator CPU us")
         q, b = _med(trips["queue"], "median_us"), _med(trips["inbox"], "median_us")
         print(f"   inbox / queue: {b / q:.2f}")
     if any(runs.values()):
@@ -349,10 +354,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{_med(rows, 'real_time_factor'):>7.0f}")
     if any(floors.values()):
         print(f"\n3. the floors: {len(PING)} bytes there and back between two processes, {args.roundtrips} per repeat")
-        print(f"   {'through':<14}{'median us':>11}{'p90 us':>9}{'this side CPU us':>18}")
-        for name, rows in floors.items():
-            print(f"   {name:<14}{_med(rows, 'median_us'):>11.0f}{_med(rows, 'p90_us'):>9.0f}"
-                  f"{_med(rows, 'cpu_us'):>18.0f}")
+        _print_us(floors, "through", "this side CPU us")
     if args.json:
         args.json.write_text(json.dumps({"roundtrip": trips, "floors": floors, "runs": runs, "repeats": args.repeats,
                                          "minutes": args.minutes}, indent=1))
