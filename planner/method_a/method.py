@@ -85,6 +85,10 @@ class MethodASettings:
     switch_margin_m: float = 0.1
     """Clearance (m) the hull keeps inside the overlap at an intermediate goal pose, so the switch can fire,
     on top of the OCP's ``margin_m``."""
+    route_room_m: float = 0.05
+    """What an overlap on the route must hold the hull with beyond ``switch_margin_m`` (m; ``MethodA.fit_margin``):
+    room for the goal pose, which is otherwise a single pose the tracked hull must hit to the switching
+    tolerance."""
     leave_tol_m: float = 0.5
     """The route is searched again when the CO is this far (m) outside the region it should be in."""
     goal_point: str = "auto"
@@ -92,7 +96,7 @@ class MethodASettings:
     3.2.3) or 'auto': exit in closed loop, centroid open loop (see the module docstring)."""
 
     def __post_init__(self):
-        for name in ("switch_tol_m", "switch_margin_m", "leave_tol_m"):
+        for name in ("switch_tol_m", "switch_margin_m", "route_room_m", "leave_tol_m"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise PlannerConfigError(f"MethodASettings.{name} must be a finite number >= 0 m, got {v!r}")
@@ -322,12 +326,19 @@ class MethodA(PlanningMethod):
     def fit_margin(self) -> float:
         """What an overlap must hold the hull with to be on a route (m): the part of the OCP's margin that its slack
         cannot buy off (margin_m - max_slack_m; the margin absorbs the open-loop replay's drift, measured 1-7 m
-        for the Clipper), and at least the switching margin, so that a goal pose inside it exists at which the
-        switching rule fires (``waypoint_goals``). Measured without it: milliAmpere in clutter, an overlap that
-        held the hull with 0.02 m to spare, the vessel at rest 0.7 m short of it for 500 s; the Clipper led
-        through an overlap that held it with 0.1 m, against an obstacle. With it the Clipper still passes a
-        1.3-beam gap (23.4 m for its 18 m beam: 2.7 m a side against 3.5 - 1.0)."""
-        return max(self.options.switch_margin_m, self.settings.margin_m - self.settings.slack_max)
+        for the Clipper), and at least the switching margin plus ``route_room_m``, so that goal poses inside it
+        exist at which the switching rule fires (``waypoint_goals``), with room about them for the tracking
+        error. Measured without the switching margin: milliAmpere in clutter, an overlap that held the hull with
+        0.02 m to spare, the vessel at rest 0.7 m short of it for 500 s; the Clipper led through an overlap that
+        held it with 0.1 m, against an obstacle. Without the room: on ``milliampere_partial_map`` the route took
+        the 3 m gap between two blocks, which holds the 2.8 m hull with exactly the switching margin at one heading
+        and one lateral position, so the goal there had no room and fell back to the overlap's centroid, 25 m
+        north of the gap's mouth; the vessel looped round to it, aligned for 140 s before the switch fired, passed
+        the blocks 0.09 m off and docked at 500.6 s. With it the route goes round the west block, as the scenario
+        intends, 0.42 m off the blocks. The Clipper still passes a 1.3-beam gap (23.4 m for its
+        18 m beam: 2.7 m a side against 3.5 - 1.0)."""
+        return max(self.options.switch_margin_m + self.options.route_room_m,
+                   self.settings.margin_m - self.settings.slack_max)
 
     # -- the OCPs ------------------------------------------------------------------------------------------------
     def _ocp(self, rows: int) -> DockingOCP:

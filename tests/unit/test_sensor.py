@@ -23,13 +23,13 @@ def _state(step, x, y, dt=0.1):
 def test_moving_obstacle_follows_its_path_on_sim_time():
     boat = PARTIAL.obstacles[3]
     base = np.asarray(boat.polygon)
-    # path: [0, 0, 22.5], [22.5, 0, 0], [82.5, 0, 60], [142.5, 0, 0], ... [720, 0, 22.5]
+    # path: [0, 0, 22.5], [37.5, 0, 60], [97.5, 0, 0], [157.5, 0, 60], ... [720, 0, 22.5]
     np.testing.assert_allclose(obstacle_polygon_at(boat, 0.0), base + [0, 22.5])
-    np.testing.assert_allclose(obstacle_polygon_at(boat, 52.5), base + [0, 30])
-    np.testing.assert_allclose(obstacle_polygon_at(boat, 112.5), base + [0, 30])  # on its way back
+    np.testing.assert_allclose(obstacle_polygon_at(boat, 7.5), base + [0, 30])
+    np.testing.assert_allclose(obstacle_polygon_at(boat, 67.5), base + [0, 30])  # on its way back
     np.testing.assert_allclose(obstacle_polygon_at(boat, 10_000.0), base + [0, 22.5])  # held after the last point
-    assert obstacle_velocity_at(boat, 52.5) == (0.0, 1.0)
-    assert obstacle_velocity_at(boat, 112.5) == (0.0, -1.0)
+    assert obstacle_velocity_at(boat, 7.5) == (0.0, 1.0)
+    assert obstacle_velocity_at(boat, 67.5) == (0.0, -1.0)
     assert obstacle_velocity_at(boat, 10_000.0) == (0.0, 0.0)
 
 
@@ -56,11 +56,11 @@ def test_hidden_obstacle_is_revealed_exactly_within_range():
 
 def test_moving_obstacle_is_reported_where_it_is_now():
     loop = SensorLoop(PARTIAL)
-    t_step = 525  # t = 52.5 s: the boat is 30 m across the harbor, heading east
+    t_step = 75  # t = 7.5 s: the boat is 30 m across the harbor, heading east
     out, _ = loop.detect(_state(t_step, 22.0, 40.0))
     boat = next(t for t in out.tracks if t.id == 3)
     np.testing.assert_allclose(boat.polygon, np.asarray(PARTIAL.obstacles[3].polygon) + [0, 30])
-    assert boat.velocity == (0.0, 1.0) and boat.t == pytest.approx(52.5)
+    assert boat.velocity == (0.0, 1.0) and boat.t == pytest.approx(7.5)
 
 
 def test_sensor_answers_only_its_instants_and_repeats_itself():
