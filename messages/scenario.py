@@ -551,7 +551,7 @@ def _reflex_vertex(pts: tuple[Point, ...]) -> int | None:
 
 SOLVERS = ("auto", "ipopt", "fatrop", "rti")
 """``planner.solver``'s values."""
-RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct", "B"})}
+RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct", "A", "B"})}
 """Per vessel model, the planning methods whose OCPs ``planner.solver = "auto"`` solves by real-time iterations
 (IPOPT otherwise). Measured (issue 15; lockstep runs, RTI against IPOPT):
 
@@ -561,15 +561,18 @@ RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct",
   on all 40 with no collision, as IPOPT does (least clearance 0.162 m against 0.169 m, both on cluttered 3),
   replanning in 11.6 ms median against 228 ms (the two sweeps side by side); harbor by harbor it docks at most
   3.8 s later and up to 72.5 s sooner (median 213.4 s against 218.5 s). ``milliampere_partial_map`` with B: wait
-  277.4 s (IPOPT 276.1 s), predict 268.4 s (269.1 s). Two of its rules made that: first plans that SQP does not
+  272.1 s (IPOPT 272.1 s), predict 263.9 s (317.8 s). Two of its rules made that: first plans that SQP does not
   settle are IPOPT's on the collocation NLP (``OCPSettings.rti_first_fallback``; before it, on cluttered 7 every
   plan failed and the vessel held at its start), and a plan a moving obstacle newly enters is too (before it, on
   the crossing of ``tests/unit/test_dynamic.py`` RTI kept to the plan that slows behind the boat and docked at
   229.2 s, after waiting's 225.6 s; now 186.3 s, IPOPT 194.8 s).
-- Not A: with RTI it docks on all 50 seeded harbors (10 per class, 0 collisions), but on
-  ``milliampere_partial_map`` its plan after the waypoint switch backed the hull through the 3 m gap and the tracked
-  hull touched the obstacle; with the collocation fallback it no longer touches, but turns in place for 360 s
-  instead of IPOPT's 140 s before that leg and runs into the 700 s time limit 0.5 m short of the dock.
+- milliAmpere, A: on the 50 seeded harbors (open, blocked, cluttered, wall, trap; 10 a class) RTI docks on all 50
+  with no collision, as IPOPT does (least clearance 0.18 m against 0.23 m, both on cluttered 0), replanning in
+  9.8 ms median against 82 ms; harbor by harbor at most 8.4 s later and up to 3.1 s sooner (median 291.1 s
+  against 289.3 s). ``milliampere_obstacles_closed_loop``: 245.7 s (245.5 s), clearance 0.308 m both;
+  ``milliampere_partial_map``: wait 348.3 s (348.3 s), predict 332.7 s (332.6 s). (Before the route kept room
+  about its goals, ``MethodA.fit_margin``, the partial map's route took a 3 m gap, and there RTI turned in place
+  for 360 s against IPOPT's 140 s and ran into the time limit.)
 - Not the hybrid (its A and B are the hybrid's): not measured with RTI.
 - Not the Northern Clipper: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``), and its first
   plans do not settle by SQP (the open-loop plan 0.84 / 0.95 s with RTI for A / B against 0.84 / 0.63 s)."""

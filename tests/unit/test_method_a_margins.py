@@ -1,5 +1,7 @@
 """Method A and its OCP margin: the route keeps only overlaps the hull fits in with the margin to spare, and on the
 dock leg the margin gives way where the dock pose needs it (``admit_pose``), nowhere else."""
+from pathlib import Path
+
 import numpy as np
 
 from fmus.params import load_vessel
@@ -78,3 +80,49 @@ def test_a_goal_in_an_overlap_too_tight_for_the_margin_takes_the_largest_margin_
     for p in feasible:
         assert np.min(b[:, None] - A @ hull_at_pose(hull, [*p, psi]).T) >= margin - 1e-9
     assert _fit_first(hull, o, 0.0, (3.0, best + 0.05), 5.0) is None
+
+
+def test_a_route_leaves_room_about_the_goal_for_the_switch_the_partial_map_s_3_m_gap():
+    """``milliampere_partial_map`` once the hidden obstacle is seen: between it and the west block a 3 m gap holds
+    the 2.8 m hull with exactly the 0.1 m switching margin, at one heading and one lateral position. With the
+    switching margin alone the route took it, and the goal there had no room and fell back to the overlap's
+    centroid, 25 m past the gap's mouth (the vessel looped round to it and aligned for 140 s). With
+    ``route_room_m`` on top the route goes round the west block, through the 10 m lane, and every goal has room."""
+    import pytest
+
+    from messages.scenario import load_scenario
+    from planner.errors import PlannerConfigError
+    from planner.method_a.method import MethodA, MethodASettings, waypoint_goals
+    from planner.ocp.models import planning_model
+    sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "milliampere_partial_map.toml")
+    model = planning_model("milliampere")
+    method = MethodA.from_scenario(sc, model)
+    assert method.fit_margin == pytest.approx(method.options.switch_margin_m + method.options.route_room_m)
+    harbor = np.asarray(sc.harbor.polygon, dtype=float)
+    static = [np.asarray(o.polygon, dtype=float) for o in sc.obstacles if o.kind != "moving"]
+    seen_at = [88.9, 34.9, 3.16]  # where the sensor reveals the hidden block (t = 29 s)
+    dec = decompose(harbor, static)
+
+    def route(fit):
+        r = plan_region_path(harbor, static, model.hull, seen_at, sc.dock.pose, decomposition=dec,
+                             cost=method.options.cost, fit_margin=fit)
+        assert not r.no_path
+        goals = waypoint_goals(r, method.settings.margin_m + method.options.switch_margin_m,
+                               method.options.resolved_goal_point, floor=fit)
+        return r, np.asarray(goals)
+
+    tight, tight_goals = route(method.options.switch_margin_m)
+    in_gap = [25.0 < g[1] < 28.0 for g in tight_goals[:-1]]
+    assert all(in_gap)  # the gap's strip
+    assert np.allclose(tight_goals[0][:2], tight.waypoints[0][:2])  # no room: the plain waypoint, the centroid
+    assert tight_goals[0][0] > 90.0  # 25 m north of the blocks (x = 60..70)
+
+    room, goals = route(method.fit_margin)
+    for g in goals[:-1]:
+        assert not 25.0 < g[1] < 28.0 and not 42.0 < g[1] < 45.0  # neither 3 m gap
+        assert 60.0 <= g[0] <= 75.0 or g[1] < 10.0  # at the mouth of the 10 m lane, or in it
+    for k in room.path_overlaps:  # each overlap on the route holds the hull with the fit margin
+        o = room.overlaps[k]
+        assert o.kept and not o.dropped
+    with pytest.raises(PlannerConfigError, match="route_room_m"):
+        MethodASettings(route_room_m=-0.1)

@@ -86,8 +86,8 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp():
         scenario_from_dict(data)
     data["planner"]["solver"] = "auto"
     assert ocp_settings(scenario_from_dict(data).planner, 4, vessel="milliampere").solver == "rti"  # auto: rti
-    data["planner"]["method"] = "A"
-    with pytest.raises(ScenarioError, match=r"planner.solver = 'ipopt' \(what 'auto' means for method 'A'\)"):
+    data["planner"]["method"] = "hybrid"
+    with pytest.raises(ScenarioError, match=r"planner.solver = 'ipopt' \(what 'auto' means for method 'hybrid'\)"):
         scenario_from_dict(data)
     data["planner"]["method"] = "direct"
     data["planner"]["solver"] = "fatrop"
