@@ -72,8 +72,8 @@ VARIANTS: dict[str, tuple[str, dict[str, str]]] = {
 }
 """Solver set-ups by name: a label and the ``[planner]`` keys they set (``solver``, ``warm_start``,
 ``fallback_solver``). ``ipopt`` is the set-up before issue 15; ``rti``: real-time iterations (``planner.ocp.rti``),
-every method. The scenarios' default (``planner.solver = "auto"``, ``warm_start = "auto"``) is ``rti`` for the
-milliAmpere's methods direct, A and B, ``ipopt`` for its hybrid and the Clipper (``messages.scenario.RTI_BY_DEFAULT``)."""
+every method. The scenarios' default (``planner.solver = "auto"``, ``warm_start = "auto"``) is ``rti`` for every
+milliAmpere method, ``ipopt`` for the Clipper's (``messages.scenario.RTI_BY_DEFAULT``)."""
 VARIANT_METHODS: dict[str, tuple[str, ...]] = {}
 """The methods a variant is built for (the others are left out of its rows); unlisted: every method."""
 DEFAULT_VARIANTS = ("ipopt", "ipopt-pd")

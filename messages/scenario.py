@@ -551,7 +551,7 @@ def _reflex_vertex(pts: tuple[Point, ...]) -> int | None:
 
 SOLVERS = ("auto", "ipopt", "fatrop", "rti")
 """``planner.solver``'s values."""
-RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct", "A", "B"})}
+RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct", "A", "B", "hybrid"})}
 """Per vessel model, the planning methods whose OCPs ``planner.solver = "auto"`` solves by real-time iterations
 (IPOPT otherwise). Measured (issue 15; lockstep runs, RTI against IPOPT):
 
@@ -573,7 +573,11 @@ RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct",
   ``milliampere_partial_map``: wait 348.3 s (348.3 s), predict 332.7 s (332.6 s). (Before the route kept room
   about its goals, ``MethodA.fit_margin``, the partial map's route took a 3 m gap, and there RTI turned in place
   for 360 s against IPOPT's 140 s and ran into the time limit.)
-- Not the hybrid (its A and B are the hybrid's): not measured with RTI.
+- milliAmpere, hybrid (its A and B both RTI): on the same 50 harbors as A's, 50/50 docked, 0 collisions, as IPOPT,
+  harbor by harbor as A's (it needed no switch), replans 6.4 ms median against 58 ms; on
+  ``limitation_local_optimum`` RTI's A docks at 175.8 s where IPOPT's stalled 0.7 m and 49 deg off the dock and
+  the hybrid switched to B (docked 257.7 s); with switches forced (a patched stall rule: A -> B -> A -> B at 20,
+  40, 60 s, under way) on ``milliampere_partial_map`` 271.7 s against 311.3 s, no failed solve.
 - Not the Northern Clipper: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``), and its first
   plans do not settle by SQP (the open-loop plan 0.84 / 0.95 s with RTI for A / B against 0.84 / 0.63 s)."""
 
@@ -645,7 +649,8 @@ def _validate(sc: Scenario) -> Scenario:
     _choice(src, "planner.warm_start", sc.planner.warm_start, ("auto", "primal", "primal_dual"))
     _choice(src, "planner.fallback_solver", sc.planner.fallback_solver, ("none", "ipopt"))
     if sc.planner.fallback_solver == "ipopt" and solver_for(sc.planner, sc.vessel.model) == "ipopt":
-        given = "" if sc.planner.solver == "ipopt" else f" (what 'auto' means for method {sc.planner.method!r})"
+        given = "" if sc.planner.solver == "ipopt" else \
+            f" (what 'auto' means for method {sc.planner.method!r} on the {sc.vessel.model})"
         raise ScenarioError(f"{src}: planner.fallback_solver = 'ipopt' follows a faster solver that failed; with "
                             f"planner.solver = 'ipopt'{given} it would repeat the same solve: set planner.solver = "
                             "'fatrop' or 'rti', or drop fallback_solver")

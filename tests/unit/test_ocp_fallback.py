@@ -86,9 +86,13 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp():
         scenario_from_dict(data)
     data["planner"]["solver"] = "auto"
     assert ocp_settings(scenario_from_dict(data).planner, 4, vessel="milliampere").solver == "rti"  # auto: rti
-    data["planner"]["method"] = "hybrid"
-    with pytest.raises(ScenarioError, match=r"planner.solver = 'ipopt' \(what 'auto' means for method 'hybrid'\)"):
-        scenario_from_dict(data)
+    clipper = {**data, "vessel": {"model": "northern_clipper"},  # auto: ipopt for every Clipper method
+               "harbor": {"polygon": [[0, 0], [600, 0], [600, 400], [0, 400]]},
+               "start": {"pose": [400, 200, 3.14]}, "dock": {"pose": [100, 200, 3.14]},
+               "planner": {**data["planner"], "method": "A"}}
+    with pytest.raises(ScenarioError,
+                       match=r"planner.solver = 'ipopt' \(what 'auto' means for method 'A' on the northern_clipper\)"):
+        scenario_from_dict(clipper)
     data["planner"]["method"] = "direct"
     data["planner"]["solver"] = "fatrop"
     st = ocp_settings(scenario_from_dict(data).planner, 4)

@@ -215,8 +215,8 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp(problem):
 
 def test_auto_is_rti_where_it_was_measured_to_dock_as_ipopt_does_and_ipopt_elsewhere():
     """``planner.solver = "auto"`` (the default): RTI for the milliAmpere's methods and moving-obstacle policies in
-    ``RTI_BY_DEFAULT`` (direct, A and B, with either moving-obstacle policy), IPOPT for its hybrid (never measured
-    with RTI) and every Northern Clipper method; a value given
+    ``RTI_BY_DEFAULT`` (direct, A, B and the hybrid, with either moving-obstacle policy), IPOPT for every Northern
+    Clipper method; a value given
     is kept. The methods read it where they build their OCPs
     (``ocp_settings(..., vessel=)``)."""
     from messages.scenario import PlannerConfig, solver_for
@@ -231,7 +231,8 @@ def test_auto_is_rti_where_it_was_measured_to_dock_as_ipopt_does_and_ipopt_elsew
     assert solver_for(dataclasses.replace(auto, method="B"), "milliampere") == "rti"
     assert solver_for(dataclasses.replace(auto, method="B", dynamic_obstacles="predict"), "milliampere") == "rti"
     assert solver_for(dataclasses.replace(auto, dynamic_obstacles="predict"), "milliampere") == "rti"
-    assert solver_for(dataclasses.replace(auto, method="hybrid"), "milliampere") == "ipopt"
+    assert solver_for(dataclasses.replace(auto, method="hybrid"), "milliampere") == "rti"
+    assert solver_for(dataclasses.replace(auto, method="A"), "northern_clipper") == "ipopt"
     assert solver_for(auto, "northern_clipper") == "ipopt" and solver_for(auto, "") == "ipopt"
     for given in ("ipopt", "fatrop", "rti"):
         assert solver_for(dataclasses.replace(auto, solver=given, method="B"), "northern_clipper") == given
