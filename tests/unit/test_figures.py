@@ -4,7 +4,7 @@ The run directory is a cached real run (``tests/unit/data/review_run``): ``berth
 scenarios/milliampere_partial_map.toml --max-time 45 --run-id review-fixture`` (method A, a hidden obstacle seen at
 29 s, a moving boat; the time limit at 45 s), its recording.rrd cut down with ``rerun rrd filter`` to the entities
 the figures read (controller/tau*, planner/solve/*, world/plan/path, world/method_a/route and waypoints, the harbor,
-dock, static obstacles, events) and ``rerun rrd optimize``d: 200 kB instead of 650 kB. ``review_run_open`` is
+dock, static obstacles, events) and ``rerun rrd optimize``d: 270 kB instead of 730 kB. ``review_run_open`` is
 ``scenarios/milliampere_open_harbor.toml --max-time 20`` without its recording. Regenerate both that way when the
 journal or the recording's entities change; tests/integration/test_review.py draws from fresh runs.
 """
