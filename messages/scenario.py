@@ -579,7 +579,7 @@ RTI_BY_DEFAULT: dict[str, frozenset[str]] = {"milliampere": frozenset({"direct",
   the hybrid switched to B (docked 257.7 s); with switches forced (a patched stall rule: A -> B -> A -> B at 20,
   40, 60 s, under way) on ``milliampere_partial_map`` 271.7 s against 311.3 s, no failed solve.
 - Not the Northern Clipper: its RTI replans are untuned (2 of 5 refused on ``clipper_open_harbor``), and its first
-  plans do not settle by SQP (the open-loop plan 0.84 / 0.95 s with RTI for A / B against 0.84 / 0.63 s)."""
+  plans do not settle by SQP (the open-loop plan 0.81 / 0.87 s with RTI for A / B against 0.71 / 0.63 s, ``benchmarks.perf``)."""
 
 
 def solver_for(planner_cfg: PlannerConfig, vessel: str) -> str:
