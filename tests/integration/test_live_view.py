@@ -133,10 +133,13 @@ def test_a_realtime_run_reaches_the_viewer_within_a_couple_of_seconds(tmp_path, 
 def test_a_viewer_that_goes_away_mid_run_does_not_fail_the_run(tmp_path, fmu_dir, viewer):
     url, saved, server = viewer
     out = tmp_path / "run"
-    proc = berth_popen("run", OPEN, "--max-time", "120", "--out", out, "--view-connect", url, fmu_dir=fmu_dir,
-                       log=tmp_path / "console.log")
+    # paced (12 s of wall time) so that the viewer goes away mid-run: in lockstep the 120 s run can end (about
+    # 2 s) before the viewer has saved the first hull and been stopped, and then nothing fails to send
+    proc = berth_popen("run", OPEN, "--max-time", "120", "--pace", "realtime:10", "--out", out, "--view-connect", url,
+                       fmu_dir=fmu_dir, log=tmp_path / "console.log")
     while proc.poll() is None and "/world/vessel/hull" not in received(saved):
         time.sleep(0.1)
+    assert proc.poll() is None, "the run ended before the viewer was stopped"
     stop(server)  # the engineer closes the viewer
     assert proc.wait(300) == 1, (tmp_path / "console.log").read_text()[-3000:]
     s = summary(out)
