@@ -21,9 +21,9 @@ DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture
-def runs(tmp_path) -> tuple[Path, Path]:
+def runs(tmp_path, review_run) -> tuple[Path, Path]:
     a, b = tmp_path / "runs" / "partial", tmp_path / "runs" / "open"
-    shutil.copytree(DATA / "review_run", a)
+    shutil.copytree(review_run, a)
     shutil.copytree(DATA / "review_run_open", b)
     return a, b
 
@@ -97,10 +97,10 @@ def test_different_harbors_are_said_and_each_outline_drawn(runs, tmp_path, capsy
     assert_not_blank(out / "trajectories.png")
 
 
-def test_the_same_harbor_once_and_runs_told_apart_by_their_folders(tmp_path, capsys):
+def test_the_same_harbor_once_and_runs_told_apart_by_their_folders(tmp_path, capsys, review_run):
     a, b = tmp_path / "x" / "run", tmp_path / "y" / "run"
-    shutil.copytree(DATA / "review_run", a)
-    shutil.copytree(DATA / "review_run", b)
+    shutil.copytree(review_run, a)
+    shutil.copytree(review_run, b)
     assert compare.main([str(a), str(b)]) == 0  # default --out: compare/ beside the runs
     printed = capsys.readouterr().out
     assert "different harbors" not in printed

@@ -1,12 +1,10 @@
 """``berth review``: the figures of a run directory (``berth.figures``) and the command's exit codes.
 
-The run directory is a cached real run (``tests/unit/data/review_run``): ``berth run
-scenarios/milliampere_partial_map.toml --max-time 45 --run-id review-fixture`` (method A, a hidden obstacle seen at
-29 s, a moving boat; the time limit at 45 s), its recording.rrd cut down with ``rerun rrd filter`` to the entities
-the figures read (controller/tau*, planner/solve/*, world/plan/path, world/method_a/route and waypoints, the harbor,
-dock, static obstacles, events) and ``rerun rrd optimize``d: 270 kB instead of 730 kB. ``review_run_open`` is
-``scenarios/milliampere_open_harbor.toml --max-time 20`` without its recording. Regenerate both that way when the
-journal or the recording's entities change; tests/integration/test_review.py draws from fresh runs.
+The partial-map run directory is a real run made once per test process (``review_run`` in
+tests/unit/conftest.py: ``berth run scenarios/milliampere_partial_map.toml --max-time 45``, method A, a hidden
+obstacle seen at 29 s, a moving boat, the time limit at 45 s). ``review_run_open`` (tests/unit/data) is
+``scenarios/milliampere_open_harbor.toml --max-time 20`` kept without its recording; regenerate it that way when
+the journal changes. tests/integration/test_review.py draws from fresh runs too.
 """
 from __future__ import annotations
 
@@ -25,9 +23,9 @@ DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture
-def run_dir(tmp_path) -> Path:
+def run_dir(tmp_path, review_run) -> Path:
     dst = tmp_path / "run"
-    shutil.copytree(DATA / "review_run", dst)
+    shutil.copytree(review_run, dst)
     return dst
 
 

@@ -3,10 +3,15 @@ dock leg the margin gives way where the dock pose needs it (``admit_pose``), now
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from fmus.params import load_vessel
+from messages.scenario import load_scenario
+from planner.errors import PlannerConfigError
 from planner.method_a.decomposition import decompose
+from planner.method_a.method import MethodA, MethodASettings, _fit_first, waypoint_goals
 from planner.method_a.route import plan_region_path
+from planner.ocp.models import planning_model
 
 from planner.geometry.polygons import hull_at_pose
 from planner.method_a.method import admit_pose
@@ -88,12 +93,6 @@ def test_a_route_leaves_room_about_the_goal_for_the_switch_the_partial_map_s_3_m
     switching margin alone the route took it, and the goal there had no room and fell back to the overlap's
     centroid, 25 m past the gap's mouth (the vessel looped round to it and aligned for 140 s). With
     ``route_room_m`` on top the route goes round the west block, through the 10 m lane, and every goal has room."""
-    import pytest
-
-    from messages.scenario import load_scenario
-    from planner.errors import PlannerConfigError
-    from planner.method_a.method import MethodA, MethodASettings, waypoint_goals
-    from planner.ocp.models import planning_model
     sc = load_scenario(Path(__file__).resolve().parents[2] / "scenarios" / "milliampere_partial_map.toml")
     model = planning_model("milliampere")
     method = MethodA.from_scenario(sc, model)
@@ -111,18 +110,21 @@ def test_a_route_leaves_room_about_the_goal_for_the_switch_the_partial_map_s_3_m
                                method.options.resolved_goal_point, floor=fit)
         return r, np.asarray(goals)
 
+    fit = method.fit_margin
+
+    def holds(overlap) -> bool:  # the hull fits in it with the fit margin, at some heading
+        return _fit_first(model.hull, overlap, np.pi, (fit, fit), 1.0) is not None
+
     tight, tight_goals = route(method.options.switch_margin_m)
-    in_gap = [25.0 < g[1] < 28.0 for g in tight_goals[:-1]]
-    assert all(in_gap)  # the gap's strip
+    assert all(25.0 < g[1] < 28.0 for g in tight_goals[:-1])  # the gap's strip
+    assert not holds(tight.overlaps[tight.path_overlaps[0]])
     assert np.allclose(tight_goals[0][:2], tight.waypoints[0][:2])  # no room: the plain waypoint, the centroid
     assert tight_goals[0][0] > 90.0  # 25 m north of the blocks (x = 60..70)
 
-    room, goals = route(method.fit_margin)
+    room, goals = route(fit)
     for g in goals[:-1]:
         assert not 25.0 < g[1] < 28.0 and not 42.0 < g[1] < 45.0  # neither 3 m gap
         assert 60.0 <= g[0] <= 75.0 or g[1] < 10.0  # at the mouth of the 10 m lane, or in it
-    for k in room.path_overlaps:  # each overlap on the route holds the hull with the fit margin
-        o = room.overlaps[k]
-        assert o.kept and not o.dropped
+    assert all(holds(room.overlaps[k]) for k in room.path_overlaps)
     with pytest.raises(PlannerConfigError, match="route_room_m"):
         MethodASettings(route_room_m=-0.1)

@@ -216,8 +216,7 @@ def test_the_scenario_key_is_validated_and_reaches_the_ocp(problem):
 def test_auto_is_rti_where_it_was_measured_to_dock_as_ipopt_does_and_ipopt_elsewhere():
     """``planner.solver = "auto"`` (the default): RTI for the milliAmpere's methods and moving-obstacle policies in
     ``RTI_BY_DEFAULT`` (direct, A, B and the hybrid, with either moving-obstacle policy), IPOPT for every Northern
-    Clipper method; a value given
-    is kept. The methods read it where they build their OCPs
+    Clipper method; a value given is kept. The methods read it where they build their OCPs
     (``ocp_settings(..., vessel=)``)."""
     from messages.scenario import PlannerConfig, solver_for
     from planner.registry import make_method
